@@ -281,14 +281,15 @@ def test_host_device_split_only_before_the_backend_starts(monkeypatch):
     """``vcb montecarlo --host-devices``: the XLA flag is set in a fresh process only (it has
     no effect once the CPU client exists, and must not leak into this process's children),
     never over a flag the user set, and a count < 1 is a usage error."""
+    from vcb_jax import xla_flags
     from vcb_jax.cli import UsageError
     from vcb_jax.commands import montecarlo as cmd
 
     monkeypatch.delenv("XLA_FLAGS", raising=False)
     vcb.natural_frequencies(presets.yang2004().bridge, 1)  # this process's CPU client exists
-    assert cmd._backend_started()
+    assert xla_flags.backend_started()
     assert cmd.split_host(3) is None and "XLA_FLAGS" not in os.environ
-    monkeypatch.setattr(cmd, "_backend_started", lambda: False)
+    monkeypatch.setattr(xla_flags, "backend_started", lambda: False)
     assert cmd.split_host(3) == "--xla_force_host_platform_device_count=3"
     assert os.environ["XLA_FLAGS"] == "--xla_force_host_platform_device_count=3"
     monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=5")

@@ -1,6 +1,10 @@
 """vcb_jax: differentiable vehicle-crossing simulator for slip composite girder bridges."""
 
-import jax
+from . import xla_flags
+
+xla_flags.compile_loops_whole()  # before anything starts JAX's CPU client
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 

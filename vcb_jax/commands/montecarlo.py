@@ -80,14 +80,6 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def _backend_started() -> bool:
-    try:  # private, hence guarded: without it, assume started (leave XLA_FLAGS alone)
-        from jax._src.xla_bridge import backends_are_initialized
-    except ImportError:
-        return True
-    return backends_are_initialized()
-
-
 def split_host(n_devices):
     """Ask XLA for ``n_devices`` CPU devices (None: one per usable core).
 
@@ -96,16 +88,16 @@ def split_host(n_devices):
     """
     import os
 
+    from .. import xla_flags
+
     if n_devices is None:
         n_devices = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     if n_devices < 1:
         raise UsageError(f"--host-devices = {n_devices} is out of range; allowed: >= 1")
-    flags = os.environ.get("XLA_FLAGS", "")
-    if n_devices == 1 or "xla_force_host_platform_device_count" in flags or _backend_started():
+    if n_devices == 1:
         return None
-    flag = f"--xla_force_host_platform_device_count={n_devices}"
-    os.environ["XLA_FLAGS"] = f"{flags} {flag}".strip()
-    return flag
+    return xla_flags.add_flag(f"--xla_force_host_platform_device_count={n_devices}",
+                              "xla_force_host_platform_device_count")
 
 
 def _progress(msg):
