@@ -180,10 +180,10 @@ def main(argv=None):
                                      for k in ("vehicle_acc", "bridge_disp", "bridge_acc")}
 
     # --- reverse-mode gradient -----------------------------------------------------------------
-    def loss(ks, prestress, block=None):
+    def loss(ks, prestress, block=None, adjoint=True):
         b = bridge.replace(section=bridge.section.replace(ks=ks), prestress=prestress)
         return jnp.sum(vcb.simulate(b, vehicle, dt, probes=probes, t_end=t_end,
-                                    block=block).vehicle_acc ** 2)
+                                    block=block, adjoint=adjoint).vehicle_acc ** 2)
 
     p0 = (jnp.asarray(float(bridge.section.ks)), jnp.asarray(float(bridge.prestress)))
     grad = jax.jit(jax.grad(loss, argnums=(0, 1)))
@@ -199,8 +199,17 @@ def main(argv=None):
         _, ft = timed(lambda: fwd_loss(*p0), reps["fwd"])
     assert all(np.isfinite(np.asarray(v)) for v in g), g
     nock = jax.jit(jax.grad(lambda a, b: loss(a, b, block=max(n_t, 2))))
+    if quick:
+        gt_jax = None
+    else:  # the same gradient by JAX's transpose of the scan (simulate(adjoint=False))
+        grad_jax = jax.jit(jax.grad(lambda a, b: loss(a, b, adjoint=False), argnums=(0, 1)))
+        g_jax, _ = first_call(lambda: grad_jax(*p0))
+        _, gt_jax = timed(lambda: grad_jax(*p0), reps["grad"])
+        gt_jax["rel_diff_to_adjoint"] = max(abs(float(a) - float(b)) / abs(float(b))
+                                            for a, b in zip(g_jax, g))
     res["gradient"] = dict(
         value=dict(d_ks=float(g[0]), d_prestress=float(g[1])), time=gt,
+        time_jax_transpose=gt_jax,
         first_call_s=t_gfirst, forward_same_loss=ft,
         ratio_to_forward=gt["median_s"] / (ft or fwd)["median_s"],
         ratio_to_forward_simulate=gt["median_s"] / fwd["median_s"],
@@ -267,6 +276,9 @@ def report(res, path):
         ("agreement (rel rms)", ", ".join(f"{k} {v:.1e}" for k, v in res["agreement_jax_vs_numpy"].items())),
         ("gradient (ks, P)", f"{g['time']['median_s'] * 1e3:.1f} ms = {g['ratio_to_forward']:.2f}x "
                              f"forward of the same loss"),
+        ("gradient by JAX's transpose", "-" if not g.get("time_jax_transpose") else
+         f"{g['time_jax_transpose']['median_s'] * 1e3:.1f} ms (simulate(adjoint=False); "
+         f"rel. diff {g['time_jax_transpose']['rel_diff_to_adjoint']:.1e})"),
         ("gradient XLA temp", f"{(g['memory']['grad_xla'] or {}).get('temp_size_mb', float('nan')):.1f} MB "
          f"(no checkpoint blocks: {(g['memory']['grad_without_checkpoint_blocks_xla'] or {}).get('temp_size_mb', float('nan')):.1f} MB); "
          f"peak RSS {g['memory']['peak_rss_mb_after_grad']:.0f} MB"),

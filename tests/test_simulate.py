@@ -184,6 +184,46 @@ def test_gradient_with_truncated_corrected_basis():
     assert g == pytest.approx(fd, rel=1e-5)
 
 
+SECTION_FIELDS = ("EA1", "EI1", "EA2", "EI2", "r", "ks", "m")
+
+
+@pytest.mark.parametrize("n_modes, integrator", [(None, "wilson"), (6, "newmark")])
+def test_adjoint_equals_jax_reverse_mode(n_modes, integrator):
+    # Reference: jax.grad of the same scan with adjoint=False (JAX transposes every step).
+    # Both are exact derivatives of one discrete map, so they agree to rounding (measured
+    # <= 7e-13 of each gradient's largest entry); 1e-9 fails on any missing or wrong term of
+    # the hand-written adjoint.
+    # Every differentiable input at once: all Section fields, prestress, damping ratio, the
+    # vehicle's mass, stiffness and damping, the road samples and the interference force;
+    # the loss mixes body and probe outputs, so every output cotangent enters.
+    br0, veh0 = small_case()
+    n_t, dt = 501, 2e-3
+    x = np.linspace(0.0, 40.0, 801)
+    theta0 = dict({k: float(getattr(br0.section, k)) for k in SECTION_FIELDS},
+                  prestress=1e6, zeta=0.02, mass=2000.0, stiffness=4e5, damping=3e3,
+                  road=1e-3 * np.sin(0.7 * x), road_slope=7e-4 * np.cos(0.7 * x),
+                  force=500.0 * np.sin(np.arange(n_t) * 0.05))
+
+    def loss(th, adjoint):
+        sec = br0.section.replace(**{k: th[k] for k in SECTION_FIELDS})
+        br = br0.replace(section=sec, prestress=th["prestress"], damping_ratio=th["zeta"])
+        veh = vcb.Vehicle(mass=th["mass"], stiffness=th["stiffness"], damping=th["damping"],
+                          speed=15.0)
+        res = crossing(contact_model(br, n_modes), veh, dt, n_steps=n_t, integrator=integrator,
+                       profile=vcb.Profile(x=x, r=th["road"], slope=th["road_slope"]), probes=(7.0, 15.0),
+                       interference_force=th["force"], adjoint=adjoint)
+        return (jnp.sum(res.vehicle_acc**2) + 1e6 * jnp.sum(res.vehicle_disp * res.bridge_disp[:, 1])
+                + 1e4 * jnp.sum(res.bridge_acc**2))
+
+    th = jax.tree_util.tree_map(jnp.asarray, theta0)
+    ga = jax.jit(jax.grad(lambda t: loss(t, True)))(th)
+    gj = jax.jit(jax.grad(lambda t: loss(t, False)))(th)
+    for k in theta0:
+        a, j = np.asarray(ga[k]), np.asarray(gj[k])
+        assert np.max(np.abs(j)) > 0, k
+        np.testing.assert_allclose(a, j, rtol=0, atol=1e-9 * np.max(np.abs(j)), err_msg=k)
+
+
 def test_no_retrace_when_parameters_change():
     # simulate on concrete bridges: the cached modal model and the jitted kernel; under a
     # transformation of the bridge: _simulate. Neither retraces for new values.

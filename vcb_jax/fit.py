@@ -479,9 +479,9 @@ class _SpecArgs:
 def _model_amplitude(theta, args: _SpecArgs, st: _SpecStatic):
     b = _bridge_at(theta, args.bridge, args.free)
     cm = contact_model(b, st.basis_modes, st.correction)
-    # unroll=1: a third of the compile time of the default unroll for the same run time here
+    # adjoint=False: the Jacobian is taken in forward mode (_rj), which a custom VJP does not allow
     res = crossing(cm, args.vehicle, st.dt / st.substeps, n_steps=st.n_steps, profile=args.profile,
-                   unroll=1)
+                   adjoint=False)
     acc = res.vehicle_acc[:: st.substeps][: st.n_samples]
     return idf.amplitude_spectrum(acc, st.dt, pad=st.pad, f_max=st.f_max).amplitude
 

@@ -145,10 +145,11 @@ def _profile_at(profile: Profile | None, x):
 
 
 BLOCK_STATE_BYTES = 224 * 1024
-"""Bytes of the states one block writes (block x 3 x (m + 2) float64) that ``default_block``
-stays under: on the 2-core Xeon of the benchmarks a block whose state buffer exceeds ~240 KB
-runs 1.5-1.9x slower per step (Jiubao, every mode: 62 ms at 48 steps, 88 ms at 56, 117 ms at
-256; 100 modes: 35 ms at 96, 49 ms at 112), independent of malloc's mmap threshold."""
+"""Bytes of the states a block of the reverse pass recomputes (block x 3 x (m + 2) float64)
+that ``default_block`` stays under. The forward pass does not depend on the block length (one
+XLA kernel, ``xla_flags``); the reverse pass keeps a block's states in cache: on the 2-core
+Xeon of the benchmarks, Jiubao with every mode, 140-157 ms at 24 or 48 steps, 149-163 at 96,
+171-182 at 192 (the gradient of a crossing, modal model fixed)."""
 
 
 def default_block(n_modes: int) -> int:
@@ -158,25 +159,233 @@ def default_block(n_modes: int) -> int:
     return int(max(16, min(256, fit // 8 * 8)))
 
 
+def _block_scalars(qe, re, nn, nx, r, dr, f, v, p):
+    """Per-step scalars of the equation for S over a block of steps (vectorised).
+
+    qe, re (b, 4, 4): the element blocks of quad and rho_elem at each step's contact; nn, nx
+    (b, 4): shape functions and their x-derivatives there; r, dr, f, v (b,): road height,
+    slope, interference force and speed at t + theta dt. Returns (c0, 1/den, rho, f_y, cv v).
+    """
+    kappa, cv, kv, mv, gamma_y = p["kappa"], p["cv"], p["kv"], p["mv"], p["gamma_y"]
+    rho = jnp.einsum("bi,bij,bj->b", nn, re, nn)
+    b_c = jnp.einsum("bi,bij,bj->b", nn, qe, nn)   # phi_c' D^-1 phi_c
+    b_x = jnp.einsum("bi,bij,bj->b", nx, qe, nn)   # phi_x' D^-1 phi_c
+    cvv = cv * v
+    den = 1.0 + kappa * (b_c + rho + gamma_y) + cvv * b_x
+    c0 = -kappa * gamma_y * (f - mv * GRAVITY) + mv * GRAVITY + kv * r + cvv * dr
+    return c0, 1.0 / den, rho, (f - mv * GRAVITY) * gamma_y, cvv
+
+
+_SCALARS = ("kappa", "cv", "kv", "mv", "gamma_y")
+
+
+def _contact_vectors(P, K, e, nn, nx, rho, cvv):
+    """Contact mode vectors at one step and the (m + 2) coefficient vectors a, b, G of the
+    equation for S (columns: modes, body y, residual z)."""
+    pe = jax.lax.dynamic_index_in_dim(P["phi_elem"], e, keepdims=False)  # (4, m + 2), 0 at y, z
+    phc = nn[0] * pe[0] + nn[1] * pe[1] + nn[2] * pe[2] + nn[3] * pe[3]
+    phx = nx[0] * pe[0] + nx[1] * pe[1] + nx[2] * pe[2] + nx[3] * pe[3]
+    return (phc, phx) + _coefficients(P, K, phc, phx, rho, cvv)
+
+
+def _coefficients(P, K, phc, phx, rho, cvv):
+    """The (m + 2) vectors of the equation for S = (sum(a hd + b bq) + c0) / den and of the
+    collocation displacement u_tau = E hd + G S (+ f_y at the body): a from the spring and
+    damper, b from the damper, G the compliance of each column to S."""
+    e_y, e_z = K["e_y"], K["e_z"]
+    a = P["kappa"] * phc + cvv * phx + P["alpha_y"] * e_y
+    b = P["cv"] * (e_y - e_z - phc)
+    G = P["g_c"] * phc + P["gamma_y"] * e_y - rho * e_z
+    return a, b, G
+
+
+def _H(P, K):
+    """(3, m + 2) rows with hd = H . (u, v, a): the collocation solution without contact force,
+    (c + D b) / d for the modes (D = 2 zeta omega, d = omega^2 + A0 + A1 D = 1 / inv_d); the
+    body column gives c (so that y_tau = gamma_y (S + mv c - mv g + f)); the z column 0."""
+    pc, pb = K["pc"], K["pb"]
+    modal = (pc[:, None] + P["damping"][None, :] * pb[:, None]) * P["inv_d"][None, :]
+    return jnp.concatenate([modal, pc[:, None], jnp.zeros((3, 1))], axis=1)
+
+
+def _step(P, K, H, X, inp):
+    """One collocation step: state X (3, m + 2) at t -> X at t + dt, and (S, phi_c, phi_x, hd,
+    bq): the contact force and the vectors the reverse pass reuses."""
+    e, nn, nx, c0, inv_den, rho, f_y, cvv = inp
+    pb, E, adv = K["pb"], K["E"], K["adv"]
+    phc, phx, a, b, G = _contact_vectors(P, K, e, nn, nx, rho, cvv)
+    hd = H[0] * X[0] + H[1] * X[1] + H[2] * X[2]     # collocation solution without contact force
+    bq = pb[0] * X[0] + pb[1] * X[1] + pb[2] * X[2]  # velocity predictor
+    S = (jnp.sum(a * hd + b * bq) + c0) * inv_den
+    u_tau = E * hd + G * S + f_y * K["e_y"]
+    Xn = adv[:, 0:1] * X[0] + adv[:, 1:2] * X[1] + adv[:, 2:3] * X[2] + adv[:, 3:4] * u_tau
+    return Xn, (S, phc, phx, hd, bq)
+
+
+def _block_inputs(P, e, nn, nx, r, dr, f, v):
+    """Per-step inputs of ``_step`` for a block, and the arguments of ``_block_scalars``."""
+    args = (P["quad"][e], P["rho_elem"][e], nn, nx, r, dr, f, v, {k: P[k] for k in _SCALARS})
+    return args, (e, nn, nx) + _block_scalars(*args)
+
+
+def _outputs(X, m, phi_p):
+    """Body (3,) and probe (3, n_p) values of a state (a broadcast sum: XLA:CPU emits a
+    small dot inside a loop as a library call)."""
+    return X[:, m], jnp.sum(X[:, None, :m] * phi_p[None], axis=-1)
+
+
+def _blocks(X0, xs, P, K, checkpoint=False):
+    """Forward pass over the blocks of steps: (block-start states, body (nb, block, 3),
+    probes (nb, block, 3, n_p)). ``checkpoint``: JAX's reverse pass recomputes each block
+    from its start instead of storing every step."""
+    m = P["phi_p"].shape[-1]
+    H = _H(P, K)
+
+    def run_block(X, inp):
+        _, ins = _block_inputs(P, *inp)
+
+        def step(X, i):
+            Xn, _ = _step(P, K, H, X, i)
+            return Xn, _outputs(Xn, m, P["phi_p"])
+
+        Xe, out = jax.lax.scan(step, X, ins)
+        return Xe, (X, out)
+
+    _, (starts, (Y, Pr)) = jax.lax.scan(jax.checkpoint(run_block) if checkpoint else run_block, X0, xs)
+    return starts, Y, Pr
+
+
+def _scan_autodiff(X0, xs, P, K):
+    """The crossing scan differentiated by JAX (forward and reverse mode)."""
+    _, Y, Pr = _blocks(X0, xs, P, K, checkpoint=True)
+    return Y, Pr
+
+
+@jax.custom_vjp
+def _scan_adjoint(X0, xs, P, K):
+    """The crossing scan with a hand-written reverse pass (same values as ``_scan_autodiff``).
+
+    Reverse pass, block by block from the end: recompute the block's states from its stored
+    start (keeping the vectors S, phi_c, phi_x, hd, bq of each step), then run the adjoint
+    recursion of ``_step`` backwards: one reduction per step, like the forward, and the
+    parameter cotangents accumulated in its carry (the contact rows of phi_elem in place, the
+    rest as vectors summed once), so that only six scalars per step leave the block; their
+    block-level chain rule is ``jax.vjp`` of ``_block_scalars``. The scheme constants K carry
+    no gradient, nor do the contact positions (``crossing`` stops dt, theta, speed and
+    acceleration).
+    """
+    _, Y, Pr = _blocks(X0, xs, P, K)
+    return Y, Pr
+
+
+def _scan_adjoint_fwd(X0, xs, P, K):
+    starts, Y, Pr = _blocks(X0, xs, P, K)
+    return (Y, Pr), (starts, xs, P, K)
+
+
+def _add_rows(acc, idx, rows):
+    """acc[idx[k]] += rows[k], k in order: ``acc.at[idx].add(rows)`` as a loop of in-place
+    updates (XLA:CPU compiles a loop with a scatter inside it thunk by thunk)."""
+    def add(acc, i):
+        j, row = i
+        return jax.lax.dynamic_update_index_in_dim(acc, acc[j] + row, j, 0), None
+    return jax.lax.scan(add, acc, (idx, rows))[0]
+
+
+def _scan_adjoint_bwd(res, cts):
+    starts, xs, P, K = res
+    Ybar, Prbar = cts
+    m = P["phi_p"].shape[-1]
+    H, phi_p = _H(P, K), P["phi_p"]
+    pb, E, adv = K["pb"], K["E"], K["adv"]
+    kappa, cv, g_c = P["kappa"], P["cv"], P["g_c"]
+    phi_p_pad = jnp.pad(phi_p, ((0, 0), (0, 2)))
+
+    def adj(carry, i):
+        lam, A = carry
+        (e, nn, nx, c0, inv_den, rho, f_y, cvv), (S, phc, phx, hd, bq), y_bar, p_bar, v = i
+        lam = lam + y_bar[:, None] * K["e_y"] + jnp.sum(p_bar[:, :, None] * phi_p_pad[None], axis=1)
+        a, b, G = _coefficients(P, K, phc, phx, rho, cvv)
+        u_bar = adv[0, 3] * lam[0] + adv[1, 3] * lam[1] + adv[2, 3] * lam[2]
+        sigma = jnp.sum(G * u_bar) * inv_den          # dL/dS * 1/den
+        hd_bar = E * u_bar + sigma * a
+        bq_bar = sigma * b
+        a_bar, b_bar, G_bar = sigma * hd, sigma * bq, S * u_bar
+        lam_n = jnp.stack([adv[0, k] * lam[0] + adv[1, k] * lam[1] + adv[2, k] * lam[2]
+                           + H[k] * hd_bar + pb[k] * bq_bar for k in range(3)])
+        phc_bar = kappa * a_bar - cv * b_bar + g_c * G_bar
+        phx_bar = cvv * a_bar
+        row = jax.lax.dynamic_index_in_dim(A["phi_elem"], e, keepdims=False)
+        row = row + nn[:, None] * phc_bar + nx[:, None] * phx_bar
+        A = dict(A, phi_elem=jax.lax.dynamic_update_index_in_dim(A["phi_elem"], row, e, 0),
+                 kappa=A["kappa"] + a_bar * phc, cv=A["cv"] + b_bar * (K["e_y"] - K["e_z"] - phc)
+                 + v * a_bar * phx, g_c=A["g_c"] + G_bar * phc, hd=A["hd"] + hd_bar * hd,
+                 bq=A["bq"] + hd_bar * bq)
+        # per-step scalar cotangents: c0, 1/den, rho, f_y, and the y-column terms
+        return (lam_n, A), (sigma, sigma * S / inv_den**2, -G_bar[m + 1], u_bar[m],
+                            a_bar[m], G_bar[m])
+
+    def block_bwd(carry, inp):
+        lam, A = carry
+        X_start, (e, nn, nx, r, dr, f, v), y_bar, p_bar = inp
+        args, ins = _block_inputs(P, e, nn, nx, r, dr, f, v)
+        _, (Xn, aux) = jax.lax.scan(lambda X, i: (lambda o: (o[0], o))(_step(P, K, H, X, i)), X_start, ins)
+        A = dict(A, phi_p=A["phi_p"] + jnp.einsum("bkp,bkj->pj", p_bar, Xn[:, :, :m]))
+        (lam, A), (c0_b, inv_den_b, rho_b, f_y_b, alpha_b, gamma_b) = jax.lax.scan(
+            adj, (lam, A), (ins, aux, y_bar, p_bar, v), reverse=True)
+        _, vjp = jax.vjp(lambda *a: _block_scalars(*a)[:4], *args)
+        qe_b, re_b, nn_b, nx_b, r_b, dr_b, f_b, v_b, sc_b = vjp((c0_b, inv_den_b, rho_b, f_y_b))
+        A = dict(A, quad=_add_rows(A["quad"], e, qe_b), rho_elem=_add_rows(A["rho_elem"], e, re_b),
+                 alpha_y=A["alpha_y"] + jnp.sum(alpha_b), gamma_y=A["gamma_y"] + jnp.sum(gamma_b),
+                 kv=A["kv"] + sc_b["kv"], mv=A["mv"] + sc_b["mv"],
+                 scalars=A["scalars"] + jnp.stack([sc_b["kappa"], sc_b["cv"], sc_b["gamma_y"]]))
+        return (lam, A), (r_b, dr_b, f_b)
+
+    zeros = jax.tree_util.tree_map(jnp.zeros_like, P)
+    A0 = dict(zeros, kappa=jnp.zeros_like(g_c), cv=jnp.zeros_like(g_c), hd=jnp.zeros_like(g_c),
+              bq=jnp.zeros_like(g_c), scalars=jnp.zeros(3))
+    (lam, A), (r_b, dr_b, f_b) = jax.lax.scan(block_bwd, (jnp.zeros_like(starts[0]), A0),
+                                              (starts, xs, Ybar, Prbar), reverse=True)
+    k_b, cv_b, gam_b = A.pop("scalars")
+    A["kappa"] = jnp.sum(A["kappa"]) + k_b
+    A["cv"] = jnp.sum(A["cv"]) + cv_b
+    A["gamma_y"] = A["gamma_y"] + gam_b
+    # H = (pc + D pb) inv_d on the modes: dL/d inv_d = sum hd_bar hd / inv_d, dL/dD = inv_d sum hd_bar bq
+    A["inv_d"] = A.pop("hd")[:m] / P["inv_d"]
+    A["damping"] = P["inv_d"] * A.pop("bq")[:m]
+    e, nn, nx = xs[:3]
+    xs_bar = (None, jnp.zeros_like(nn), jnp.zeros_like(nx), r_b, dr_b, f_b, jnp.zeros_like(xs[6]))
+    return lam, xs_bar, A, jax.tree_util.tree_map(jnp.zeros_like, K)
+
+
+_scan_adjoint.defvjp(_scan_adjoint_fwd, _scan_adjoint_bwd)
+
+
 def crossing(cm: ContactModel, vehicle: Vehicle, dt, *, n_steps: int, profile: Profile | None = None,
              interference_force=None, probes=(), integrator: str = "wilson", theta=1.4,
-             block: int | None = None, unroll: int = 1) -> Response:
+             block: int | None = None, adjoint: bool = True) -> Response:
     """The crossing kernel (pure, traceable, vmappable): no validation, see ``simulate``.
 
     The state is one (3, m + 2) array: rows displacement, velocity, acceleration; columns the
-    m modal coordinates, the body y and the residual contact deflection z. Each step does a
-    single reduction (the scalar S) and one fused update; the contact vectors phi_c, phi_x
-    are gathered once per checkpointed block, and the probes are read from the block's
-    states with one matmul.
+    m modal coordinates, the body y and the residual contact deflection z. Each step gathers
+    the contact element's mode rows, does a single reduction (the scalar S) and one fused
+    update (``_step``); the position-only scalars are formed once per block of steps
+    (``_block_scalars``), and the body and probe values are written per step.
 
     Args:
         cm: contact model of the bridge.
         n_steps: number of samples n_t (static).
         interference_force: (n_t,) body force at the sample times, N, or None.
-        block: steps per checkpointed block (the reverse pass stores block boundaries only);
+        block: steps per block (the reverse pass stores block-start states only);
             None: ``default_block(m)``.
-        unroll: scan unrolling inside a block (1 is fastest on CPU: fewer, larger kernels).
+        adjoint: reverse mode by the hand-written adjoint (``_scan_adjoint``: 2.5-3x faster
+            than JAX's transpose of the scan); False: JAX differentiates the scan (needed for
+            forward mode: ``jax.jvp``, ``jax.jacfwd``). Values and gradients agree to rounding.
+
+    No gradient flows to dt, theta, the speed or the acceleration (they are stopped): they fix
+    the number of steps and the contact path, which are kinematic here.
     """
+    dt, theta = jax.lax.stop_gradient(dt), jax.lax.stop_gradient(theta)
     sch = scheme(integrator, dt, theta)
     dt = sch.dt
     mv, kv, cv = vehicle.mass, vehicle.stiffness, vehicle.damping
@@ -188,9 +397,10 @@ def crossing(cm: ContactModel, vehicle: Vehicle, dt, *, n_steps: int, profile: P
     n_pad = n_blocks * block
     k = jnp.arange(n_pad, dtype=float)
     t_tau = k * dt + sch.tau
-    x_tau = v0 * t_tau + 0.5 * acc * t_tau**2
-    v_tau = v0 + acc * t_tau
-    e_tau, n_tau, nx_tau = _locate(cm, x_tau)
+    # the contact path is kinematic: no gradient through positions (speed, acceleration, mesh)
+    x_tau = jax.lax.stop_gradient(v0 * t_tau + 0.5 * acc * t_tau**2)
+    v_tau = jax.lax.stop_gradient(v0 + acc * t_tau)
+    e_tau, n_tau, nx_tau = jax.lax.stop_gradient(_locate(cm, x_tau))
     r_tau, dr_tau = _profile_at(profile, x_tau)
     if interference_force is None:
         f_all = jnp.zeros(n_pad + 1)
@@ -199,57 +409,19 @@ def crossing(cm: ContactModel, vehicle: Vehicle, dt, *, n_steps: int, profile: P
     f_tau = f_all[:-1] + sch.theta * (f_all[1:] - f_all[:-1])
     phi_p = probe_shapes(cm, probes)
     n_p = phi_p.shape[0]
-    g = GRAVITY
 
     # Collocation constants as coefficient rows acting on (u, v, a) (integrate.Scheme).
     A0, A1 = sch.A0, sch.A1
     pc, pb = sch.predictor_rows
-    adv = sch.advance_rows  # (3, 4)
-
     inv_d = 1.0 / (cm.omega2 + A0 + A1 * cm.damping)  # diagonal modal effective stiffness
-    kappa = kv + A1 * cv
-    gamma_y = 1.0 / (mv * A0)
-    # Bridge columns: hd = (c + D b) / d, the collocation solution without contact force;
-    # body column: hd = c (so that y_tau = gamma_y (S + mv c - mv g + f)); z column: 0.
-    H = jnp.concatenate([(pc[:, None] + cm.damping[None, :] * pb[:, None]) * inv_d[None, :],
-                         pc[:, None], jnp.zeros((3, 1))], axis=1)
-    E = jnp.concatenate([jnp.ones(m), jnp.stack([1.0 / A0, 0.0])])
+    kappa, gamma_y = kv + A1 * cv, 1.0 / (mv * A0)
+    P = dict(phi_elem=jnp.pad(cm.phi_elem, ((0, 0), (0, 0), (0, 2))),
+             quad=jnp.einsum("eim,ejm,m->eij", cm.phi_elem, cm.phi_elem, inv_d),
+             rho_elem=cm.rho_elem, inv_d=inv_d, damping=cm.damping, phi_p=phi_p, g_c=jnp.concatenate([-inv_d, jnp.zeros(2)]),
+             kappa=kappa, cv=cv, kv=kv, mv=mv, gamma_y=gamma_y, alpha_y=-kappa * mv * gamma_y)
     e_y = jnp.zeros(m + 2).at[m].set(1.0)
-    e_z = jnp.zeros(m + 2).at[m + 1].set(1.0)
-    a_y = -kappa * mv * gamma_y * e_y
-    b_yz = cv * (e_y - e_z)
-    g_c = jnp.concatenate([-inv_d, jnp.zeros(2)])
-    quad = jnp.einsum("eim,ejm,m->eij", cm.phi_elem, cm.phi_elem, inv_d)
-
-    def prepare(e, nn, nx, r, dr, f, v):
-        """Per-block contact vectors and the position-only terms of the equation for S."""
-        pe = cm.phi_elem[e]
-        phc = jnp.einsum("bi,bim->bm", nn, pe)
-        phx = jnp.einsum("bi,bim->bm", nx, pe)
-        rho = jnp.einsum("bi,bij,bj->b", nn, cm.rho_elem[e], nn)
-        b_c = jnp.einsum("bi,bij,bj->b", nn, quad[e], nn)   # phi_c' D^-1 phi_c
-        b_x = jnp.einsum("bi,bij,bj->b", nx, quad[e], nn)   # phi_x' D^-1 phi_c
-        den = 1.0 + kappa * (b_c + rho + gamma_y) + cv * v * b_x
-        c0 = -kappa * gamma_y * (f - mv * g) + mv * g + kv * r + cv * v * dr
-        z2 = jnp.zeros((e.shape[0], 2))
-        return (jnp.concatenate([phc, z2], 1), jnp.concatenate([phx, z2], 1), c0, 1.0 / den, rho,
-                (f - mv * g) * gamma_y, v)
-
-    def step(X, inp):
-        phc, phx, c0, inv_den, rho, f_y, v = inp
-        hd = H[0] * X[0] + H[1] * X[1] + H[2] * X[2]
-        bq = pb[0] * X[0] + pb[1] * X[1] + pb[2] * X[2]
-        a = kappa * phc + (cv * v) * phx + a_y
-        b = -cv * phc + b_yz
-        S = (jnp.sum(a * hd + b * bq) + c0) * inv_den
-        u_tau = E * hd + (g_c * phc + gamma_y * e_y - rho * e_z) * S + f_y * e_y
-        Xn = adv[:, 0:1] * X[0] + adv[:, 1:2] * X[1] + adv[:, 2:3] * X[2] + adv[:, 3:4] * u_tau
-        return Xn, Xn
-
-    @jax.checkpoint
-    def run_block(X, inp):
-        X, Xs = jax.lax.scan(step, X, prepare(*inp), unroll=unroll)
-        return X, (Xs[:, :, m], Xs[:, :, :m] @ phi_p.T)
+    K = dict(pc=pc, pb=pb, E=jnp.concatenate([jnp.ones(m), jnp.stack([1.0 / A0, 0.0])]),
+             adv=sch.advance_rows, e_y=e_y, e_z=jnp.roll(e_y, 1))
 
     # at rest in static equilibrium on the road at the entry: y = r(0), y' = 0
     r0, dr0 = _profile_at(profile, jnp.zeros(()))
@@ -257,29 +429,29 @@ def crossing(cm: ContactModel, vehicle: Vehicle, dt, *, n_steps: int, profile: P
     X0 = jnp.zeros((3, m + 2)).at[0, m].set(r0).at[2, m].set(ydd0)
     xs = (e_tau, n_tau, nx_tau, r_tau, dr_tau, f_tau, v_tau)
     xs = jax.tree_util.tree_map(lambda a: a.reshape((n_blocks, block) + a.shape[1:]), xs)
-    _, (Y, P) = jax.lax.scan(run_block, X0, xs)
+    Y, Pr = (_scan_adjoint if adjoint else _scan_autodiff)(X0, xs, P, K)
     Y = jnp.concatenate([jnp.stack([r0, 0.0, ydd0])[None], Y.reshape(n_pad, 3)[: n_t - 1]])
-    P = jnp.concatenate([jnp.zeros((1, 3, n_p)), P.reshape(n_pad, 3, n_p)[: n_t - 1]])
+    Pr = jnp.concatenate([jnp.zeros((1, 3, n_p)), Pr.reshape(n_pad, 3, n_p)[: n_t - 1]])
     y, yd, ydd = Y[:, 0], Y[:, 1], Y[:, 2]
     t = jnp.arange(n_t) * dt
-    force = -mv * (g + ydd) + f_all[:n_t]
-    finite = jnp.all(jnp.isfinite(ydd)) & jnp.all(jnp.isfinite(P))
+    force = -mv * (GRAVITY + ydd) + f_all[:n_t]
+    finite = jnp.all(jnp.isfinite(ydd)) & jnp.all(jnp.isfinite(Pr))
     return Response(t=t, x=v0 * t + 0.5 * acc * t**2, vehicle_disp=y, vehicle_vel=yd,
-                    vehicle_acc=ydd, contact_force=force, bridge_disp=P[:, 0], bridge_vel=P[:, 1],
-                    bridge_acc=P[:, 2], probes=jnp.asarray(probes, float).reshape(n_p), finite=finite)
+                    vehicle_acc=ydd, contact_force=force, bridge_disp=Pr[:, 0], bridge_vel=Pr[:, 1],
+                    bridge_acc=Pr[:, 2], probes=jnp.asarray(probes, float).reshape(n_p), finite=finite)
 
 
 @functools.partial(jax.jit, static_argnames=("n_steps", "n_modes", "correction", "integrator",
-                                             "block", "unroll"))
+                                             "block", "adjoint"))
 def _simulate(bridge, vehicle, dt, theta, profile, interference_force, probes, *, n_steps,
-              n_modes, correction, integrator, block, unroll):
+              n_modes, correction, integrator, block, adjoint):
     cm = contact_model(bridge, n_modes, correction)
     return crossing(cm, vehicle, dt, n_steps=n_steps, profile=profile,
                     interference_force=interference_force, probes=probes,
-                    integrator=integrator, theta=theta, block=block, unroll=unroll)
+                    integrator=integrator, theta=theta, block=block, adjoint=adjoint)
 
 
-_crossing_jit = jax.jit(crossing, static_argnames=("n_steps", "integrator", "block", "unroll"))
+_crossing_jit = jax.jit(crossing, static_argnames=("n_steps", "integrator", "block", "adjoint"))
 _contact_model_jit = jax.jit(contact_model, static_argnames=("n_modes", "correction"))
 
 
@@ -311,7 +483,7 @@ def _require_finite(name, value):
 def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None = None,
              probes=(), t_end=None, interference_force=None, n_modes: int | None = None,
              integrator: str = "wilson", theta=1.4, correction: bool = True,
-             block: int | None = None) -> Response:
+             block: int | None = None, adjoint: bool = True) -> Response:
     """Simulate one crossing (validated, jitted; differentiable in every physical parameter).
 
     The vehicle enters at x = 0 at t = 0, at rest in static equilibrium on the road there
@@ -331,6 +503,8 @@ def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None 
         integrator: "wilson" (theta >= 1.37) or "newmark" (average acceleration).
         correction: static correction of the omitted modes at the contact (truncated bases).
         block: steps per checkpointed block of the reverse pass (None: ``default_block``).
+        adjoint: reverse mode by the hand-written adjoint (default); False for forward-mode
+            differentiation (``jax.jvp``, ``jax.jacfwd``), which a custom VJP does not allow.
 
     The modal model of a concrete bridge (no traced leaves) is computed once and cached (the
     16 most recent bridges): repeated crossings of one bridge pay the eigen-analysis and the
@@ -405,8 +579,8 @@ def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None 
         cm = _prepared(*key, n_modes, bool(correction))
         return _crossing_jit(cm, vehicle, dt, n_steps=n_t, profile=roughness,
                              interference_force=interference_force, probes=jnp.asarray(probes_arr),
-                             integrator=integrator, theta=theta, block=block, unroll=1)
+                             integrator=integrator, theta=theta, block=block, adjoint=bool(adjoint))
     check_prestress(bridge)
     return _simulate(bridge, vehicle, dt, theta, roughness, interference_force, jnp.asarray(probes_arr),
                      n_steps=n_t, n_modes=n_modes, correction=bool(correction),
-                     integrator=integrator, block=block, unroll=1)
+                     integrator=integrator, block=block, adjoint=bool(adjoint))

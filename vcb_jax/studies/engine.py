@@ -214,9 +214,8 @@ def _kernel(cms, vehicles, dts, grid_x0, grid_dx, prof_r, prof_slope, forces, pr
     x = grid_x0 + jnp.arange(n_p, dtype=jnp.float64) * grid_dx
 
     def one(cm, vehicle, dt, r, slope, force):
-        # unroll=1: half the compilation time of the default unroll=4 on a CPU, and no slower
         res = crossing(cm, vehicle, dt, n_steps=n_steps, profile=Profile(x=x, r=r, slope=slope),
-                       interference_force=force, probes=probes, unroll=1)
+                       interference_force=force, probes=probes)
         return (res.vehicle_acc, res.vehicle_vel, res.vehicle_disp, res.bridge_disp[:, 0],
                 res.bridge_vel[:, 0], res.bridge_acc[:, 0], res.finite)
 
