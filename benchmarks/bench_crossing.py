@@ -8,14 +8,18 @@ Measured, in one process, on the same machine:
 
 - compile: first ``simulate`` call minus the median later call (plus, separately, the first
   call of the buckling check that ``simulate`` runs on concrete inputs);
-- forward: median of >= 5 jitted ``simulate`` runs (``block_until_ready``), every mode, on
+- forward: median of 9 jitted ``simulate`` runs (``block_until_ready``), every mode, on
   one bridge (its modal model is cached after the first call), and again with a new bridge
   each call (ks perturbed by 1e-9: eigen-analysis, buckling check and crossing);
-- NumPy baseline: ``reference.crossing_numpy`` (direct FE, banded Cholesky, median of 3) and
-  the speed-up; also the agreement of the two (rms of the difference / rms of the signal);
+- NumPy baseline: ``reference.crossing_numpy`` (direct FE, banded Cholesky, median of 3),
+  timed in alternation with the forward (3 rounds of 3 forward runs and 1 NumPy run, so both
+  see the same load of a shared machine), and the speed-up; also the agreement of the two
+  (rms of the difference / rms of the signal);
 - gradient: ``jax.grad`` of sum(vehicle_acc**2) w.r.t. (ks, prestress) through ``simulate``
-  (median, ratio to forward; XLA temp buffer size from ``compiled.memory_analysis()`` and the
-  process peak RSS from ``resource.getrusage``, with a no-checkpoint run for comparison);
+  (7 runs alternating with 7 of the forward of the same loss; the ratio of the medians), the
+  same by JAX's transpose of the scan (``simulate(adjoint=False)``); XLA temp buffer size
+  from ``compiled.memory_analysis()`` and the process peak RSS from ``resource.getrusage``,
+  with a no-checkpoint run for comparison;
 - truncated basis (20 modes, static correction): ``simulate(n_modes=20)`` and the pure kernel
   ``simulate.crossing`` under ``jax.jit(jax.vmap(...))`` over a batch of ISO 8608 profiles,
   batch 1, 16, 64: crossings per second.
@@ -81,6 +85,25 @@ def timed(fn, repeats):
                      cpu_median_s=float(np.median(cpu)), runs_s=[round(w, 6) for w in wall])
 
 
+def interleaved(fns, rounds):
+    """Time several functions in alternation so that each sees the same machine load: each of
+    ``rounds`` rounds runs fns[name][0] fns[name][1] times, name by name. Returns
+    {name: (last output, timing dict as ``timed``)}."""
+    wall = {k: [] for k in fns}
+    cpu = {k: [] for k in fns}
+    out = {}
+    for _ in range(rounds):
+        for k, (fn, n) in fns.items():
+            for _ in range(n):
+                t0, c0 = time.perf_counter(), time.process_time()
+                out[k] = jax.block_until_ready(fn())
+                wall[k].append(time.perf_counter() - t0)
+                cpu[k].append(time.process_time() - c0)
+    return {k: (out[k], dict(median_s=float(np.median(wall[k])), min_s=float(np.min(wall[k])),
+                             cpu_median_s=float(np.median(cpu[k])),
+                             runs_s=[round(w, 6) for w in wall[k]])) for k in fns}
+
+
 def first_call(fn):
     t0 = time.perf_counter()
     out = jax.block_until_ready(fn())
@@ -135,7 +158,7 @@ def main(argv=None):
     n_t = sim.n_steps_for(t_end if quick else sim.exit_time(bridge.length, float(vehicle.speed),
                                                             float(vehicle.acceleration)), dt)
     n_modes_all = mesh(bridge).n_free
-    reps = dict(fwd=2 if quick else 7, numpy=1 if quick else 3, grad=1 if quick else 5,
+    reps = dict(fwd=2 if quick else 9, numpy=1 if quick else 3, grad=1 if quick else 7,
                 trunc=2 if quick else 7, batch=1 if quick else 3)
     batches = (2,) if quick else (1, 16, 64)
     res = dict(scenario=dict(name=name, spans=list(bridge.spans),
@@ -154,7 +177,12 @@ def main(argv=None):
     # --- compile and forward, every mode ----------------------------------------------------
     _, t_check = first_call(lambda: vcb.buckling_load(bridge))
     r_full, t_first = first_call(forward)
-    r_full, fwd = timed(forward, reps["fwd"])
+    # forward and the NumPy baseline alternate, so both see the same load of the shared machine
+    crossing_numpy(bridge, vehicle, dt, n_steps=min(n_t, 50), probes=probes)  # warm caches
+    both = interleaved(dict(fwd=(forward, -(-reps["fwd"] // reps["numpy"])),
+                            numpy=(lambda: crossing_numpy(bridge, vehicle, dt, n_steps=n_t,
+                                                          probes=probes), 1)), reps["numpy"])
+    (r_full, fwd), (r_np, npt) = both["fwd"], both["numpy"]
     assert bool(r_full.finite), "the full-basis crossing blew up"
     res["compile"] = dict(simulate_first_minus_steady_s=t_first - fwd["median_s"],
                           buckling_check_first_call_s=t_check,
@@ -167,10 +195,7 @@ def main(argv=None):
         lambda: forward(b=bridge.replace(section=bridge.section.replace(ks=next(fresh)))),
         reps["fwd"])
 
-    # --- NumPy direct FE baseline --------------------------------------------------------------
-    crossing_numpy(bridge, vehicle, dt, n_steps=min(n_t, 50), probes=probes)  # warm caches
-    r_np, npt = timed(lambda: crossing_numpy(bridge, vehicle, dt, n_steps=n_t, probes=probes),
-                      reps["numpy"])
+    # --- NumPy direct FE baseline (timed with the forward above) --------------------------------
     res["numpy_direct_fe"] = npt
     fnew = res["forward_full_new_bridge"]
     res["speedup_vs_numpy"] = dict(median=npt["median_s"] / fwd["median_s"],
@@ -190,13 +215,15 @@ def main(argv=None):
     fwd_loss = jax.jit(loss)
     rss_before = max_rss_mb()
     g, t_gfirst = first_call(lambda: grad(*p0))
-    g, gt = timed(lambda: grad(*p0), reps["grad"])
-    rss_after = max_rss_mb()
     if quick:  # one compile fewer: compare with the simulate forward
+        g, gt = timed(lambda: grad(*p0), reps["grad"])
         ft = None
-    else:
+    else:  # alternating, as the forward and NumPy above
         first_call(lambda: fwd_loss(*p0))
-        _, ft = timed(lambda: fwd_loss(*p0), reps["fwd"])
+        pair = interleaved(dict(grad=(lambda: grad(*p0), 1), fwd=(lambda: fwd_loss(*p0), 1)),
+                           reps["grad"])
+        (g, gt), (_, ft) = pair["grad"], pair["fwd"]
+    rss_after = max_rss_mb()
     assert all(np.isfinite(np.asarray(v)) for v in g), g
     nock = jax.jit(jax.grad(lambda a, b: loss(a, b, block=max(n_t, 2))))
     if quick:

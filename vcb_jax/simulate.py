@@ -234,10 +234,19 @@ def _outputs(X, m, phi_p):
     return X[:, m], jnp.sum(X[:, None, :m] * phi_p[None], axis=-1)
 
 
+def _outputs_bar(y_bar, p_bar, e_y, phi_p_pad):
+    """The cotangent of a state from those of its ``_outputs`` (3,) and (3, n_p)."""
+    ct = y_bar[:, None] * e_y
+    for p in range(phi_p_pad.shape[0]):
+        ct = ct + p_bar[:, p, None] * phi_p_pad[p]
+    return ct
+
+
 def _blocks(X0, xs, P, K, checkpoint=False):
     """Forward pass over the blocks of steps: (block-start states, body (nb, block, 3),
-    probes (nb, block, 3, n_p)). ``checkpoint``: JAX's reverse pass recomputes each block
-    from its start instead of storing every step."""
+    probes (nb, block, 3, n_p)), the outputs read from the state at the start of each step.
+    ``checkpoint``: JAX's reverse pass recomputes each block from its start instead of
+    storing every step."""
     m = P["phi_p"].shape[-1]
     H = _H(P, K)
 
@@ -246,7 +255,7 @@ def _blocks(X0, xs, P, K, checkpoint=False):
 
         def step(X, i):
             Xn, _ = _step(P, K, H, X, i)
-            return Xn, _outputs(Xn, m, P["phi_p"])
+            return Xn, _outputs(X, m, P["phi_p"])
 
         Xe, out = jax.lax.scan(step, X, ins)
         return Xe, (X, out)
@@ -304,15 +313,16 @@ def _scan_adjoint_bwd(res, cts):
     def adj(carry, i):
         lam, A = carry
         (e, nn, nx, c0, inv_den, rho, f_y, cvv), (S, phc, phx, hd, bq), y_bar, p_bar, v = i
-        lam = lam + y_bar[:, None] * K["e_y"] + jnp.sum(p_bar[:, :, None] * phi_p_pad[None], axis=1)
         a, b, G = _coefficients(P, K, phc, phx, rho, cvv)
         u_bar = adv[0, 3] * lam[0] + adv[1, 3] * lam[1] + adv[2, 3] * lam[2]
         sigma = jnp.sum(G * u_bar) * inv_den          # dL/dS * 1/den
         hd_bar = E * u_bar + sigma * a
         bq_bar = sigma * b
         a_bar, b_bar, G_bar = sigma * hd, sigma * bq, S * u_bar
-        lam_n = jnp.stack([adv[0, k] * lam[0] + adv[1, k] * lam[1] + adv[2, k] * lam[2]
-                           + H[k] * hd_bar + pb[k] * bq_bar for k in range(3)])
+        # + the cotangent of this step's outputs, which read the state before it
+        lam_n = (jnp.stack([adv[0, k] * lam[0] + adv[1, k] * lam[1] + adv[2, k] * lam[2]
+                            + H[k] * hd_bar + pb[k] * bq_bar for k in range(3)])
+                 + _outputs_bar(y_bar, p_bar, K["e_y"], phi_p_pad))
         phc_bar = kappa * a_bar - cv * b_bar + g_c * G_bar
         phx_bar = cvv * a_bar
         row = jax.lax.dynamic_index_in_dim(A["phi_elem"], e, keepdims=False)
@@ -330,7 +340,8 @@ def _scan_adjoint_bwd(res, cts):
         X_start, (e, nn, nx, r, dr, f, v), y_bar, p_bar = inp
         args, ins = _block_inputs(P, e, nn, nx, r, dr, f, v)
         _, (Xn, aux) = jax.lax.scan(lambda X, i: (lambda o: (o[0], o))(_step(P, K, H, X, i)), X_start, ins)
-        A = dict(A, phi_p=A["phi_p"] + jnp.einsum("bkp,bkj->pj", p_bar, Xn[:, :, :m]))
+        Xb = jnp.concatenate([X_start[None], Xn[:-1]])      # the states the outputs read
+        A = dict(A, phi_p=A["phi_p"] + jnp.einsum("bkp,bkj->pj", p_bar, Xb[:, :, :m]))
         (lam, A), (c0_b, inv_den_b, rho_b, f_y_b, alpha_b, gamma_b) = jax.lax.scan(
             adj, (lam, A), (ins, aux, y_bar, p_bar, v), reverse=True)
         _, vjp = jax.vjp(lambda *a: _block_scalars(*a)[:4], *args)
@@ -393,7 +404,7 @@ def crossing(cm: ContactModel, vehicle: Vehicle, dt, *, n_steps: int, profile: P
     n_t = n_steps
     m = cm.omega2.shape[0]
     block = default_block(m) if block is None else int(block)
-    n_blocks = max(1, -(-(n_t - 1) // block))
+    n_blocks = -(-n_t // block)  # outputs are read at the start of each step
     n_pad = n_blocks * block
     k = jnp.arange(n_pad, dtype=float)
     t_tau = k * dt + sch.tau
@@ -430,8 +441,7 @@ def crossing(cm: ContactModel, vehicle: Vehicle, dt, *, n_steps: int, profile: P
     xs = (e_tau, n_tau, nx_tau, r_tau, dr_tau, f_tau, v_tau)
     xs = jax.tree_util.tree_map(lambda a: a.reshape((n_blocks, block) + a.shape[1:]), xs)
     Y, Pr = (_scan_adjoint if adjoint else _scan_autodiff)(X0, xs, P, K)
-    Y = jnp.concatenate([jnp.stack([r0, 0.0, ydd0])[None], Y.reshape(n_pad, 3)[: n_t - 1]])
-    Pr = jnp.concatenate([jnp.zeros((1, 3, n_p)), Pr.reshape(n_pad, 3, n_p)[: n_t - 1]])
+    Y, Pr = Y.reshape(n_pad, 3)[:n_t], Pr.reshape(n_pad, 3, n_p)[:n_t]
     y, yd, ydd = Y[:, 0], Y[:, 1], Y[:, 2]
     t = jnp.arange(n_t) * dt
     force = -mv * (GRAVITY + ydd) + f_all[:n_t]
