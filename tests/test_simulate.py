@@ -251,9 +251,9 @@ def test_no_retrace_when_parameters_change():
 
 
 def test_block_length_does_not_change_the_answer():
-    # Reference: the block size only regroups the same recursion (checkpoint boundaries and
-    # where the contact vectors are gathered), so any block gives the same record to
-    # rounding (1e-12 of the peak); default_block keeps a block's states under 224 KiB.
+    # Reference: the block size only regroups the same recursion (the reverse pass's
+    # boundaries and where the position-only scalars are formed), so any block gives the same
+    # record to rounding (1e-12 of the peak); default_block keeps a block's states under 224 KiB.
     br, veh = small_case()
     runs = [vcb.simulate(br, veh, 2e-3, t_end=1.0, probes=(7.0,), block=b) for b in (None, 7, 300)]
     for r in runs[1:]:

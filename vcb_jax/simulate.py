@@ -153,7 +153,7 @@ Xeon of the benchmarks, Jiubao with every mode, 140-157 ms at 24 or 48 steps, 14
 
 
 def default_block(n_modes: int) -> int:
-    """Steps per checkpointed block for ``n_modes`` modes: the largest multiple of 8 (16..256)
+    """Steps per block of the scan for ``n_modes`` modes: the largest multiple of 8 (16..256)
     whose state buffer fits ``BLOCK_STATE_BYTES``."""
     fit = BLOCK_STATE_BYTES // (3 * 8 * (n_modes + 2))
     return int(max(16, min(256, fit // 8 * 8)))
@@ -339,7 +339,11 @@ def _scan_adjoint_bwd(res, cts):
         lam, A = carry
         X_start, (e, nn, nx, r, dr, f, v), y_bar, p_bar = inp
         args, ins = _block_inputs(P, e, nn, nx, r, dr, f, v)
-        _, (Xn, aux) = jax.lax.scan(lambda X, i: (lambda o: (o[0], o))(_step(P, K, H, X, i)), X_start, ins)
+        def recompute(X, i):
+            Xn, aux = _step(P, K, H, X, i)
+            return Xn, (Xn, aux)
+
+        _, (Xn, aux) = jax.lax.scan(recompute, X_start, ins)
         Xb = jnp.concatenate([X_start[None], Xn[:-1]])      # the states the outputs read
         A = dict(A, phi_p=A["phi_p"] + jnp.einsum("bkp,bkj->pj", p_bar, Xb[:, :, :m]))
         (lam, A), (c0_b, inv_den_b, rho_b, f_y_b, alpha_b, gamma_b) = jax.lax.scan(
@@ -364,8 +368,8 @@ def _scan_adjoint_bwd(res, cts):
     # H = (pc + D pb) inv_d on the modes: dL/d inv_d = sum hd_bar hd / inv_d, dL/dD = inv_d sum hd_bar bq
     A["inv_d"] = A.pop("hd")[:m] / P["inv_d"]
     A["damping"] = P["inv_d"] * A.pop("bq")[:m]
-    e, nn, nx = xs[:3]
-    xs_bar = (None, jnp.zeros_like(nn), jnp.zeros_like(nx), r_b, dr_b, f_b, jnp.zeros_like(xs[6]))
+    nn, nx, v = xs[1], xs[2], xs[6]  # stopped in crossing: zero cotangents
+    xs_bar = (None, jnp.zeros_like(nn), jnp.zeros_like(nx), r_b, dr_b, f_b, jnp.zeros_like(v))
     return lam, xs_bar, A, jax.tree_util.tree_map(jnp.zeros_like, K)
 
 
@@ -426,10 +430,12 @@ def crossing(cm: ContactModel, vehicle: Vehicle, dt, *, n_steps: int, profile: P
     pc, pb = sch.predictor_rows
     inv_d = 1.0 / (cm.omega2 + A0 + A1 * cm.damping)  # diagonal modal effective stiffness
     kappa, gamma_y = kv + A1 * cv, 1.0 / (mv * A0)
+    # P: what the scan differentiates (its adjoint returns a cotangent for each); K: constants
     P = dict(phi_elem=jnp.pad(cm.phi_elem, ((0, 0), (0, 0), (0, 2))),
              quad=jnp.einsum("eim,ejm,m->eij", cm.phi_elem, cm.phi_elem, inv_d),
-             rho_elem=cm.rho_elem, inv_d=inv_d, damping=cm.damping, phi_p=phi_p, g_c=jnp.concatenate([-inv_d, jnp.zeros(2)]),
-             kappa=kappa, cv=cv, kv=kv, mv=mv, gamma_y=gamma_y, alpha_y=-kappa * mv * gamma_y)
+             rho_elem=cm.rho_elem, inv_d=inv_d, damping=cm.damping, phi_p=phi_p,
+             g_c=jnp.concatenate([-inv_d, jnp.zeros(2)]), kappa=kappa, cv=cv, kv=kv, mv=mv,
+             gamma_y=gamma_y, alpha_y=-kappa * mv * gamma_y)
     e_y = jnp.zeros(m + 2).at[m].set(1.0)
     K = dict(pc=pc, pb=pb, E=jnp.concatenate([jnp.ones(m), jnp.stack([1.0 / A0, 0.0])]),
              adv=sch.advance_rows, e_y=e_y, e_z=jnp.roll(e_y, 1))
