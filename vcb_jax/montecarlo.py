@@ -63,7 +63,8 @@ from .assembly import mesh as _mesh
 from .modal import check_prestress, natural_frequencies
 from .model import Vehicle, concrete_float
 from .noise import add_signal_noise, interference_force
-from .roughness import COEFFICIENTS, _check_method, _fft_comb, _grid, iso8608, reference_psd
+from .roughness import (COEFFICIENTS, _band, _check_dx, _check_method, _fft_comb, _grid, iso8608,
+                        reference_psd)
 from .simulate import contact_model, crossing, exit_time, n_steps_for
 
 __all__ = ["MCResult", "run", "validate", "sample_inputs", "sweep", "load", "save_runs",
@@ -443,19 +444,9 @@ def _roughness_args(grade, coefficients, band, n_harmonics, dx, method):
     if not isinstance(coefficients, str) or coefficients.lower() not in COEFFICIENTS:
         raise ValueError(f"coefficients = {coefficients!r} is not known; allowed: "
                          + ", ".join(repr(c) for c in COEFFICIENTS))
-    try:
-        lo, hi = (float(b) for b in band)
-    except (TypeError, ValueError):
-        lo = hi = math.nan
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-        raise ValueError(f"band = {band!r} is out of range; allowed: (n_min, n_max) in cycle/m, "
-                         "0 < n_min < n_max")
+    lo, hi = _band(band)
     n_h = _int("n_harmonics", n_harmonics, 1)
-    h = _finite("dx", dx, "m", low=0.0)
-    if h > 1.0 / (2.0 * hi) * (1 + 1e-12):
-        raise ValueError(f"dx = {dx!r} m is out of range for band n_max = {hi:g} cycle/m; "
-                         f"allowed: 0 < dx <= 1/(2 n_max) = {1 / (2 * hi):g} m")
-    return float(g0), ((lo, hi), n_h, h, method)
+    return float(g0), ((lo, hi), n_h, _check_dx(dx, hi), method)
 
 
 # ---------------------------------------------------------------------------------------

@@ -346,13 +346,19 @@ def harmonics(key, grade, *, coefficients="iso", band=(0.01, 5.0), n_harmonics=3
                           jitter=bool(jitter))
 
 
-def _grid(length, dx, n_max):
-    """(n_points, dx) of a record, validated."""
-    L = _check_positive("length", length, "m")
+def _check_dx(dx, n_max):
+    """The grid spacing dx (m), validated against the band's n_max (no aliasing)."""
     h = _check_positive("dx", dx, "m")
     if h > (1.0 / (2.0 * n_max)) * (1.0 + 1e-12):
         raise ValueError(f"dx = {dx!r} m is out of range for band n_max = {n_max:g} cycle/m; "
                          f"allowed: 0 < dx <= 1/(2 n_max) = {1.0 / (2.0 * n_max):g} m (aliasing)")
+    return h
+
+
+def _grid(length, dx, n_max):
+    """(n_points, dx) of a record, validated."""
+    L = _check_positive("length", length, "m")
+    h = _check_dx(dx, n_max)
     return int(math.ceil(L / h - 1e-9)) + 1, h
 
 
