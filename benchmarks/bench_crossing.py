@@ -73,22 +73,14 @@ def scenario():
 
 
 def timed(fn, repeats):
-    """Run fn() ``repeats`` times (blocking on the result); wall and CPU seconds."""
-    wall, cpu = [], []
-    out = None
-    for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        out = jax.block_until_ready(fn())
-        wall.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
-    return out, dict(median_s=float(np.median(wall)), min_s=float(np.min(wall)),
-                     cpu_median_s=float(np.median(cpu)), runs_s=[round(w, 6) for w in wall])
+    """Run fn() ``repeats`` times (blocking on the result); (last output, wall and CPU seconds)."""
+    return interleaved(dict(fn=(fn, repeats)), 1)["fn"]
 
 
 def interleaved(fns, rounds):
     """Time several functions in alternation so that each sees the same machine load: each of
     ``rounds`` rounds runs fns[name][0] fns[name][1] times, name by name. Returns
-    {name: (last output, timing dict as ``timed``)}."""
+    {name: (last output, dict(median_s, min_s, cpu_median_s, runs_s))}."""
     wall = {k: [] for k in fns}
     cpu = {k: [] for k in fns}
     out = {}
