@@ -187,15 +187,20 @@ def test_gradient_with_truncated_corrected_basis():
 SECTION_FIELDS = ("EA1", "EI1", "EA2", "EI2", "r", "ks", "m")
 
 
-@pytest.mark.parametrize("n_modes, integrator", [(None, "wilson"), (6, "newmark")])
-def test_adjoint_equals_jax_reverse_mode(n_modes, integrator):
+@pytest.mark.parametrize("n_modes, integrator, by_column, outputs", [
+    (None, "wilson", True, "both"), (6, "newmark", False, "both"),
+    (None, "newmark", False, "vehicle"), (6, "wilson", True, "bridge")])
+def test_adjoint_equals_jax_reverse_mode(n_modes, integrator, by_column, outputs, monkeypatch):
     # Reference: jax.grad of the same scan with adjoint=False (JAX transposes every step).
     # Both are exact derivatives of one discrete map, so they agree to rounding (measured
-    # <= 7e-13 of each gradient's largest entry); 1e-9 fails on any missing or wrong term of
+    # <= 1e-11 of each gradient's largest entry); 1e-9 fails on any missing or wrong term of
     # the hand-written adjoint.
     # Every differentiable input at once: all Section fields, prestress, damping ratio, the
-    # vehicle's mass, stiffness and damping, the road samples and the interference force;
-    # the loss mixes body and probe outputs, so every output cotangent enters.
+    # vehicle's mass, stiffness and damping, the road samples and the interference force.
+    # "both": the loss mixes body and probe outputs, so every output cotangent enters; with
+    # one of them the other reaches the adjoint as a symbolic zero and its terms are skipped.
+    # by_column: the state's layout (simulate.COLUMN_LAYOUT_MIN), both layouts at any size.
+    monkeypatch.setattr(sim, "COLUMN_LAYOUT_MIN", 3 if by_column else 10**6)
     br0, veh0 = small_case()
     n_t, dt = 501, 2e-3
     x = np.linspace(0.0, 40.0, 801)
@@ -212,6 +217,10 @@ def test_adjoint_equals_jax_reverse_mode(n_modes, integrator):
         res = crossing(contact_model(br, n_modes), veh, dt, n_steps=n_t, integrator=integrator,
                        profile=vcb.Profile(x=x, r=th["road"], slope=th["road_slope"]), probes=(7.0, 15.0),
                        interference_force=th["force"], adjoint=adjoint)
+        if outputs == "vehicle":
+            return jnp.sum(res.vehicle_acc**2) + 1e3 * jnp.sum(res.vehicle_disp**2)
+        if outputs == "bridge":
+            return 1e4 * jnp.sum(res.bridge_acc**2) + 1e9 * jnp.sum(res.bridge_disp[:, 0] ** 2)
         return (jnp.sum(res.vehicle_acc**2) + 1e6 * jnp.sum(res.vehicle_disp * res.bridge_disp[:, 1])
                 + 1e4 * jnp.sum(res.bridge_acc**2))
 
@@ -222,6 +231,21 @@ def test_adjoint_equals_jax_reverse_mode(n_modes, integrator):
         a, j = np.asarray(ga[k]), np.asarray(gj[k])
         assert np.max(np.abs(j)) > 0, k
         np.testing.assert_allclose(a, j, rtol=0, atol=1e-9 * np.max(np.abs(j)), err_msg=k)
+
+
+def test_state_layouts_agree(monkeypatch):
+    # The state by columns (m + 2, 3) and by rows (3, m + 2) is the same recursion with the
+    # same operations per entry: the responses agree to rounding (measured: bit for bit).
+    br, veh = small_case()
+    cm = contact_model(br, None)
+    prof = vcb.Profile(x=np.linspace(0.0, 40.0, 801), r=1e-3 * np.sin(np.linspace(0.0, 28.0, 801)),
+                       slope=7e-4 * np.cos(np.linspace(0.0, 28.0, 801)))
+    out = []
+    for lay in (3, 10**6):
+        monkeypatch.setattr(sim, "COLUMN_LAYOUT_MIN", lay)
+        r = crossing(cm, veh, 2e-3, n_steps=401, profile=prof, probes=(7.0, 15.0))
+        out.append(np.concatenate([np.asarray(r.vehicle_acc), np.asarray(r.bridge_acc).ravel()]))
+    np.testing.assert_allclose(out[0], out[1], rtol=0, atol=1e-12 * np.max(np.abs(out[1])))
 
 
 def test_no_retrace_when_parameters_change():

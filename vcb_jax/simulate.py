@@ -208,17 +208,45 @@ def _H(P, K):
     return jnp.concatenate([modal, pc[:, None], jnp.zeros((3, 1))], axis=1)
 
 
+COLUMN_LAYOUT_MIN = 64
+"""Columns (m + 2) from which the state is stored column-major, (m + 2, 3), instead of as three
+rows (3, m + 2). XLA fuses the state update into one loop; laid out by column it computes
+u_tau once per column for the three rows, by rows once per row. On the benchmark Xeon: Jiubao
+with every mode (198 columns) 13-15 % faster by column; 20 modes (22 columns) the same alone but
+~20 % slower by column when vmapped (batch 16-64)."""
+
+
+def _by_column(n_cols: int) -> bool:
+    """Whether a state of ``n_cols`` columns (m + 2) is stored (n_cols, 3)."""
+    return n_cols >= COLUMN_LAYOUT_MIN
+
+
+def _rows(X):
+    """(u, v, a): the three (m + 2,) rows of a state in either layout."""
+    if _by_column(max(X.shape)):
+        return X[:, 0], X[:, 1], X[:, 2]
+    return X[0], X[1], X[2]
+
+
+def _outer(vec, row):
+    """The state-shaped array vec (m + 2,) x row (3,) in the layout of ``_rows``."""
+    if _by_column(vec.shape[0]):
+        return vec[:, None] * row
+    return row[:, None] * vec
+
+
 def _step(P, K, H, X, inp):
-    """One collocation step: state X (3, m + 2) at t -> X at t + dt, and (S, phi_c, phi_x, hd,
+    """One collocation step: state X (``_rows``) at t -> X at t + dt, and (S, phi_c, phi_x, hd,
     bq): the contact force and the vectors the reverse pass reuses."""
     e, nn, nx, c0, inv_den, rho, f_y, cvv = inp
     pb, E, adv = K["pb"], K["E"], K["adv"]
     phc, phx, a, b, G = _contact_vectors(P, K, e, nn, nx, rho, cvv)
-    hd = H[0] * X[0] + H[1] * X[1] + H[2] * X[2]     # collocation solution without contact force
-    bq = pb[0] * X[0] + pb[1] * X[1] + pb[2] * X[2]  # velocity predictor
+    u, v, a_ = _rows(X)
+    hd = H[0] * u + H[1] * v + H[2] * a_     # collocation solution without contact force
+    bq = pb[0] * u + pb[1] * v + pb[2] * a_  # velocity predictor
     S = (jnp.sum(a * hd + b * bq) + c0) * inv_den
     u_tau = E * hd + G * S + f_y * K["e_y"]
-    Xn = adv[:, 0:1] * X[0] + adv[:, 1:2] * X[1] + adv[:, 2:3] * X[2] + adv[:, 3:4] * u_tau
+    Xn = _outer(u, adv[:, 0]) + _outer(v, adv[:, 1]) + _outer(a_, adv[:, 2]) + _outer(u_tau, adv[:, 3])
     return Xn, (S, phc, phx, hd, bq)
 
 
@@ -231,14 +259,15 @@ def _block_inputs(P, e, nn, nx, r, dr, f, v):
 def _outputs(X, m, phi_p):
     """Body (3,) and probe (3, n_p) values of a state (a broadcast sum: XLA:CPU emits a
     small dot inside a loop as a library call)."""
-    return X[:, m], jnp.sum(X[:, None, :m] * phi_p[None], axis=-1)
+    rows = jnp.stack(_rows(X))
+    return rows[:, m], jnp.sum(rows[:, None, :m] * phi_p[None], axis=-1)
 
 
 def _outputs_bar(y_bar, p_bar, e_y, phi_p_pad):
-    """The cotangent of a state from those of its ``_outputs`` (3,) and (3, n_p)."""
-    ct = y_bar[:, None] * e_y
-    for p in range(phi_p_pad.shape[0]):
-        ct = ct + p_bar[:, p, None] * phi_p_pad[p]
+    """The cotangent of a state from those of its ``_outputs`` (3,) and (3, n_p) (None: zero)."""
+    ct = 0.0 if y_bar is None else _outer(e_y, y_bar)
+    for p in range(phi_p_pad.shape[0] if p_bar is not None else 0):
+        ct = ct + _outer(phi_p_pad[p], p_bar[:, p])
     return ct
 
 
@@ -288,6 +317,8 @@ def _scan_adjoint(X0, xs, P, K):
 
 
 def _scan_adjoint_fwd(X0, xs, P, K):
+    # symbolic_zeros: the arguments arrive as CustomVJPPrimal (value, perturbed)
+    X0, xs, P, K = jax.tree_util.tree_map(lambda a: a.value, (X0, xs, P, K))
     starts, Y, Pr = _blocks(X0, xs, P, K)
     return (Y, Pr), (starts, xs, P, K)
 
@@ -303,25 +334,31 @@ def _add_rows(acc, idx, rows):
 
 def _scan_adjoint_bwd(res, cts):
     starts, xs, P, K = res
-    Ybar, Prbar = cts
+    # an output the loss does not use arrives as a SymbolicZero (JAX also drops it from the
+    # forward pass): its terms are left out (None) instead of adding zeros at every step
+    Ybar, Prbar = (None if isinstance(c, jax.custom_derivatives.SymbolicZero) or c.size == 0
+                   else c for c in cts)
     m = P["phi_p"].shape[-1]
     H, phi_p = _H(P, K), P["phi_p"]
     pb, E, adv = K["pb"], K["E"], K["adv"]
     kappa, cv, g_c = P["kappa"], P["cv"], P["g_c"]
     phi_p_pad = jnp.pad(phi_p, ((0, 0), (0, 2)))
+    Ht = H.T if _by_column(m + 2) else H  # H in the state's layout
+    xb_spec = "bkp,bjk->pj" if _by_column(m + 2) else "bkp,bkj->pj"  # probes' phi_p cotangent
 
     def adj(carry, i):
         lam, A = carry
         (e, nn, nx, c0, inv_den, rho, f_y, cvv), (S, phc, phx, hd, bq), y_bar, p_bar, v = i
         a, b, G = _coefficients(P, K, phc, phx, rho, cvv)
-        u_bar = adv[0, 3] * lam[0] + adv[1, 3] * lam[1] + adv[2, 3] * lam[2]
+        l0, l1, l2 = _rows(lam)
+        u_bar = adv[0, 3] * l0 + adv[1, 3] * l1 + adv[2, 3] * l2
         sigma = jnp.sum(G * u_bar) * inv_den          # dL/dS * 1/den
         hd_bar = E * u_bar + sigma * a
         bq_bar = sigma * b
         a_bar, b_bar, G_bar = sigma * hd, sigma * bq, S * u_bar
         # + the cotangent of this step's outputs, which read the state before it
-        lam_n = (jnp.stack([adv[0, k] * lam[0] + adv[1, k] * lam[1] + adv[2, k] * lam[2]
-                            + H[k] * hd_bar + pb[k] * bq_bar for k in range(3)])
+        lam_n = (_outer(l0, adv[0, :3]) + _outer(l1, adv[1, :3]) + _outer(l2, adv[2, :3])
+                 + Ht * _outer(hd_bar, jnp.ones(3)) + _outer(bq_bar, pb)
                  + _outputs_bar(y_bar, p_bar, K["e_y"], phi_p_pad))
         phc_bar = kappa * a_bar - cv * b_bar + g_c * G_bar
         phx_bar = cvv * a_bar
@@ -345,7 +382,8 @@ def _scan_adjoint_bwd(res, cts):
 
         _, (Xn, aux) = jax.lax.scan(recompute, X_start, ins)
         Xb = jnp.concatenate([X_start[None], Xn[:-1]])      # the states the outputs read
-        A = dict(A, phi_p=A["phi_p"] + jnp.einsum("bkp,bkj->pj", p_bar, Xb[:, :, :m]))
+        if p_bar is not None:
+            A = dict(A, phi_p=A["phi_p"] + jnp.einsum(xb_spec, p_bar, Xb)[:, :m])
         (lam, A), (c0_b, inv_den_b, rho_b, f_y_b, alpha_b, gamma_b) = jax.lax.scan(
             adj, (lam, A), (ins, aux, y_bar, p_bar, v), reverse=True)
         _, vjp = jax.vjp(lambda *a: _block_scalars(*a)[:4], *args)
@@ -373,7 +411,7 @@ def _scan_adjoint_bwd(res, cts):
     return lam, xs_bar, A, jax.tree_util.tree_map(jnp.zeros_like, K)
 
 
-_scan_adjoint.defvjp(_scan_adjoint_fwd, _scan_adjoint_bwd)
+_scan_adjoint.defvjp(_scan_adjoint_fwd, _scan_adjoint_bwd, symbolic_zeros=True)
 
 
 def crossing(cm: ContactModel, vehicle: Vehicle, dt, *, n_steps: int, profile: Profile | None = None,
@@ -381,8 +419,8 @@ def crossing(cm: ContactModel, vehicle: Vehicle, dt, *, n_steps: int, profile: P
              block: int | None = None, adjoint: bool = True) -> Response:
     """The crossing kernel (pure, traceable, vmappable): no validation, see ``simulate``.
 
-    The state is one (3, m + 2) array: rows displacement, velocity, acceleration; columns the
-    m modal coordinates, the body y and the residual contact deflection z. Each step gathers
+    The state holds displacement, velocity and acceleration of the m modal coordinates, the
+    body y and the residual contact deflection z (m + 2 columns; layout: ``_rows``). Each step gathers
     the contact element's mode rows, does a single reduction (the scalar S) and one fused
     update (``_step``); the position-only scalars are formed once per block of steps
     (``_block_scalars``), and the body and probe values are written per step.
@@ -443,7 +481,7 @@ def crossing(cm: ContactModel, vehicle: Vehicle, dt, *, n_steps: int, profile: P
     # at rest in static equilibrium on the road at the entry: y = r(0), y' = 0
     r0, dr0 = _profile_at(profile, jnp.zeros(()))
     ydd0 = (cv * v0 * dr0 + f_all[0]) / mv
-    X0 = jnp.zeros((3, m + 2)).at[0, m].set(r0).at[2, m].set(ydd0)
+    X0 = _outer(jnp.zeros(m + 2).at[m].set(1.0), jnp.stack([r0, 0.0, ydd0]))
     xs = (e_tau, n_tau, nx_tau, r_tau, dr_tau, f_tau, v_tau)
     xs = jax.tree_util.tree_map(lambda a: a.reshape((n_blocks, block) + a.shape[1:]), xs)
     Y, Pr = (_scan_adjoint if adjoint else _scan_autodiff)(X0, xs, P, K)
