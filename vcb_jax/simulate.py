@@ -259,7 +259,7 @@ def _block_inputs(P, e, nn, nx, r, dr, f, v):
 def _outputs(X, m, phi_p):
     """Body (3,) and probe (3, n_p) values of a state (a broadcast sum: XLA:CPU emits a
     small dot inside a loop as a library call)."""
-    rows = jnp.stack(_rows(X))
+    rows = X.T if _by_column(m + 2) else X  # (3, m + 2)
     return rows[:, m], jnp.sum(rows[:, None, :m] * phi_p[None], axis=-1)
 
 
