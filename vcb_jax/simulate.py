@@ -346,8 +346,18 @@ def _scan_adjoint_bwd(res, cts):
     Ht = H.T if _by_column(m + 2) else H  # H in the state's layout
     xb_spec = "bkp,bjk->pj" if _by_column(m + 2) else "bkp,bkj->pj"  # probes' phi_p cotangent
 
+    def add_row(T, pending):
+        """T[e] += nn x phc_bar + nx x phx_bar: the contact rows' cotangent of one step."""
+        e, w, vb = pending
+        row = jax.lax.dynamic_index_in_dim(T, e, keepdims=False)
+        row = row + w[0][:, None] * vb[0] + w[1][:, None] * vb[1]
+        return jax.lax.dynamic_update_index_in_dim(T, row, e, 0)
+
     def adj(carry, i):
-        lam, A = carry
+        # pending: the previous step's contact-row cotangent (element, (nn, nx), (phc_bar,
+        # phx_bar)), added one step late: carried, phc_bar and phx_bar are computed once
+        # instead of once per row of the table
+        lam, A, pending = carry
         (e, nn, nx, c0, inv_den, rho, f_y, cvv), (S, phc, phx, hd, bq), y_bar, p_bar, v = i
         a, b, G = _coefficients(P, K, phc, phx, rho, cvv)
         l0, l1, l2 = _rows(lam)
@@ -362,18 +372,17 @@ def _scan_adjoint_bwd(res, cts):
                  + _outputs_bar(y_bar, p_bar, K["e_y"], phi_p_pad))
         phc_bar = kappa * a_bar - cv * b_bar + g_c * G_bar
         phx_bar = cvv * a_bar
-        row = jax.lax.dynamic_index_in_dim(A["phi_elem"], e, keepdims=False)
-        row = row + nn[:, None] * phc_bar + nx[:, None] * phx_bar
-        A = dict(A, phi_elem=jax.lax.dynamic_update_index_in_dim(A["phi_elem"], row, e, 0),
+        A = dict(A, phi_elem=add_row(A["phi_elem"], pending),
                  kappa=A["kappa"] + a_bar * phc, cv=A["cv"] + b_bar * (K["e_y"] - K["e_z"] - phc)
                  + v * a_bar * phx, g_c=A["g_c"] + G_bar * phc, hd=A["hd"] + hd_bar * hd,
                  bq=A["bq"] + hd_bar * bq)
         # per-step scalar cotangents: c0, 1/den, rho, f_y, and the y-column terms
-        return (lam_n, A), (sigma, sigma * S / inv_den**2, -G_bar[m + 1], u_bar[m],
-                            a_bar[m], G_bar[m])
+        pending = (e, jnp.stack([nn, nx]), jnp.stack([phc_bar, phx_bar]))
+        return (lam_n, A, pending), (sigma, sigma * S / inv_den**2, -G_bar[m + 1], u_bar[m],
+                                     a_bar[m], G_bar[m])
 
     def block_bwd(carry, inp):
-        lam, A = carry
+        lam, A, pending = carry
         X_start, (e, nn, nx, r, dr, f, v), y_bar, p_bar = inp
         args, ins = _block_inputs(P, e, nn, nx, r, dr, f, v)
         def recompute(X, i):
@@ -384,21 +393,23 @@ def _scan_adjoint_bwd(res, cts):
         Xb = jnp.concatenate([X_start[None], Xn[:-1]])      # the states the outputs read
         if p_bar is not None:
             A = dict(A, phi_p=A["phi_p"] + jnp.einsum(xb_spec, p_bar, Xb)[:, :m])
-        (lam, A), (c0_b, inv_den_b, rho_b, f_y_b, alpha_b, gamma_b) = jax.lax.scan(
-            adj, (lam, A), (ins, aux, y_bar, p_bar, v), reverse=True)
+        (lam, A, pending), (c0_b, inv_den_b, rho_b, f_y_b, alpha_b, gamma_b) = jax.lax.scan(
+            adj, (lam, A, pending), (ins, aux, y_bar, p_bar, v), reverse=True)
         _, vjp = jax.vjp(lambda *a: _block_scalars(*a)[:4], *args)
         qe_b, re_b, nn_b, nx_b, r_b, dr_b, f_b, v_b, sc_b = vjp((c0_b, inv_den_b, rho_b, f_y_b))
         A = dict(A, quad=_add_rows(A["quad"], e, qe_b), rho_elem=_add_rows(A["rho_elem"], e, re_b),
                  alpha_y=A["alpha_y"] + jnp.sum(alpha_b), gamma_y=A["gamma_y"] + jnp.sum(gamma_b),
                  kv=A["kv"] + sc_b["kv"], mv=A["mv"] + sc_b["mv"],
                  scalars=A["scalars"] + jnp.stack([sc_b["kappa"], sc_b["cv"], sc_b["gamma_y"]]))
-        return (lam, A), (r_b, dr_b, f_b)
+        return (lam, A, pending), (r_b, dr_b, f_b)
 
     zeros = jax.tree_util.tree_map(jnp.zeros_like, P)
     A0 = dict(zeros, kappa=jnp.zeros_like(g_c), cv=jnp.zeros_like(g_c), hd=jnp.zeros_like(g_c),
               bq=jnp.zeros_like(g_c), scalars=jnp.zeros(3))
-    (lam, A), (r_b, dr_b, f_b) = jax.lax.scan(block_bwd, (jnp.zeros_like(starts[0]), A0),
-                                              (starts, xs, Ybar, Prbar), reverse=True)
+    pending0 = (jnp.zeros((), xs[0].dtype), jnp.zeros((2, 4)), jnp.zeros((2, m + 2)))
+    (lam, A, pending), (r_b, dr_b, f_b) = jax.lax.scan(
+        block_bwd, (jnp.zeros_like(starts[0]), A0, pending0), (starts, xs, Ybar, Prbar), reverse=True)
+    A["phi_elem"] = add_row(A["phi_elem"], pending)
     k_b, cv_b, gam_b = A.pop("scalars")
     A["kappa"] = jnp.sum(A["kappa"]) + k_b
     A["cv"] = jnp.sum(A["cv"]) + cv_b
