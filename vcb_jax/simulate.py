@@ -221,16 +221,16 @@ def _by_column(n_cols: int) -> bool:
     return n_cols >= COLUMN_LAYOUT_MIN
 
 
-def _rows(X):
-    """(u, v, a): the three (m + 2,) rows of a state in either layout."""
-    if _by_column(max(X.shape)):
+def _rows(X, by_column=None):
+    """(u, v, a): the three (m + 2,) rows of a state in either layout (None: by its size)."""
+    if _by_column(max(X.shape)) if by_column is None else by_column:
         return X[:, 0], X[:, 1], X[:, 2]
     return X[0], X[1], X[2]
 
 
-def _outer(vec, row):
+def _outer(vec, row, by_column=None):
     """The state-shaped array vec (m + 2,) x row (3,) in the layout of ``_rows``."""
-    if _by_column(vec.shape[0]):
+    if _by_column(vec.shape[0]) if by_column is None else by_column:
         return vec[:, None] * row
     return row[:, None] * vec
 
@@ -264,10 +264,11 @@ def _outputs(X, m, phi_p):
 
 
 def _outputs_bar(y_bar, p_bar, e_y, phi_p_pad):
-    """The cotangent of a state from those of its ``_outputs`` (3,) and (3, n_p) (None: zero)."""
-    ct = 0.0 if y_bar is None else _outer(e_y, y_bar)
+    """The cotangent (3, m + 2) of a state from those of its ``_outputs`` (3,) and (3, n_p)
+    (None: zero)."""
+    ct = 0.0 if y_bar is None else _outer(e_y, y_bar, False)
     for p in range(phi_p_pad.shape[0] if p_bar is not None else 0):
-        ct = ct + _outer(phi_p_pad[p], p_bar[:, p])
+        ct = ct + _outer(phi_p_pad[p], p_bar[:, p], False)
     return ct
 
 
@@ -343,7 +344,6 @@ def _scan_adjoint_bwd(res, cts):
     pb, E, adv = K["pb"], K["E"], K["adv"]
     kappa, cv, g_c = P["kappa"], P["cv"], P["g_c"]
     phi_p_pad = jnp.pad(phi_p, ((0, 0), (0, 2)))
-    Ht = H.T if _by_column(m + 2) else H  # H in the state's layout
     xb_spec = "bkp,bjk->pj" if _by_column(m + 2) else "bkp,bkj->pj"  # probes' phi_p cotangent
 
     def add_row(T, pending):
@@ -360,15 +360,15 @@ def _scan_adjoint_bwd(res, cts):
         lam, A, pending = carry
         (e, nn, nx, c0, inv_den, rho, f_y, cvv), (S, phc, phx, hd, bq), y_bar, p_bar, v = i
         a, b, G = _coefficients(P, K, phc, phx, rho, cvv)
-        l0, l1, l2 = _rows(lam)
+        l0, l1, l2 = lam  # the adjoint state by rows, (3, m + 2), in either layout
         u_bar = adv[0, 3] * l0 + adv[1, 3] * l1 + adv[2, 3] * l2
         sigma = jnp.sum(G * u_bar) * inv_den          # dL/dS * 1/den
         hd_bar = E * u_bar + sigma * a
         bq_bar = sigma * b
         a_bar, b_bar, G_bar = sigma * hd, sigma * bq, S * u_bar
         # + the cotangent of this step's outputs, which read the state before it
-        lam_n = (_outer(l0, adv[0, :3]) + _outer(l1, adv[1, :3]) + _outer(l2, adv[2, :3])
-                 + Ht * _outer(hd_bar, jnp.ones(3)) + _outer(bq_bar, pb)
+        lam_n = (adv[0, :3, None] * l0 + adv[1, :3, None] * l1 + adv[2, :3, None] * l2
+                 + H * hd_bar + pb[:, None] * bq_bar
                  + _outputs_bar(y_bar, p_bar, K["e_y"], phi_p_pad))
         phc_bar = kappa * a_bar - cv * b_bar + g_c * G_bar
         phx_bar = cvv * a_bar
@@ -408,7 +408,7 @@ def _scan_adjoint_bwd(res, cts):
               bq=jnp.zeros_like(g_c), scalars=jnp.zeros(3))
     pending0 = (jnp.zeros((), xs[0].dtype), jnp.zeros((2, 4)), jnp.zeros((2, m + 2)))
     (lam, A, pending), (r_b, dr_b, f_b) = jax.lax.scan(
-        block_bwd, (jnp.zeros_like(starts[0]), A0, pending0), (starts, xs, Ybar, Prbar), reverse=True)
+        block_bwd, (jnp.zeros((3, m + 2)), A0, pending0), (starts, xs, Ybar, Prbar), reverse=True)
     A["phi_elem"] = add_row(A["phi_elem"], pending)
     k_b, cv_b, gam_b = A.pop("scalars")
     A["kappa"] = jnp.sum(A["kappa"]) + k_b
@@ -419,6 +419,7 @@ def _scan_adjoint_bwd(res, cts):
     A["damping"] = P["inv_d"] * A.pop("bq")[:m]
     nn, nx, v = xs[1], xs[2], xs[6]  # stopped in crossing: zero cotangents
     xs_bar = (None, jnp.zeros_like(nn), jnp.zeros_like(nx), r_b, dr_b, f_b, jnp.zeros_like(v))
+    lam = lam.T if _by_column(m + 2) else lam  # the layout of X0
     return lam, xs_bar, A, jax.tree_util.tree_map(jnp.zeros_like, K)
 
 
