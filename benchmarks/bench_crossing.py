@@ -96,6 +96,16 @@ def interleaved(fns, rounds):
                              runs_s=[round(w, 6) for w in wall[k]])) for k in fns}
 
 
+def paired_ratio(a, b):
+    """Median over the rounds of ``interleaved`` of (a's time / b's time in the same round,
+    b's runs of a round by their median): robust to load that drifts between rounds."""
+    ra, rb = np.asarray(a["runs_s"]), np.asarray(b["runs_s"])
+    rounds = min(ra.size, rb.size)
+    ra, rb = ra[:ra.size // rounds * rounds], rb[:rb.size // rounds * rounds]
+    return float(np.median(np.median(ra.reshape(rounds, -1), axis=1)
+                           / np.median(rb.reshape(rounds, -1), axis=1)))
+
+
 def first_call(fn):
     t0 = time.perf_counter()
     out = jax.block_until_ready(fn())
@@ -150,7 +160,7 @@ def main(argv=None):
     n_t = sim.n_steps_for(t_end if quick else sim.exit_time(bridge.length, float(vehicle.speed),
                                                             float(vehicle.acceleration)), dt)
     n_modes_all = mesh(bridge).n_free
-    reps = dict(fwd=2 if quick else 9, numpy=1 if quick else 3, grad=1 if quick else 7,
+    reps = dict(fwd=2 if quick else 10, numpy=1 if quick else 5, grad=1 if quick else 11,
                 trunc=2 if quick else 7, batch=1 if quick else 3)
     batches = (2,) if quick else (1, 16, 64)
     res = dict(scenario=dict(name=name, spans=list(bridge.spans),
@@ -191,6 +201,7 @@ def main(argv=None):
     res["numpy_direct_fe"] = npt
     fnew = res["forward_full_new_bridge"]
     res["speedup_vs_numpy"] = dict(median=npt["median_s"] / fwd["median_s"],
+                                   paired_median=paired_ratio(npt, fwd),
                                    min=npt["min_s"] / fwd["min_s"],
                                    new_bridge_median=npt["median_s"] / fnew["median_s"])
     res["agreement_jax_vs_numpy"] = {k: rel_rms(getattr(r_full, k), r_np[k])
@@ -231,6 +242,7 @@ def main(argv=None):
         time_jax_transpose=gt_jax,
         first_call_s=t_gfirst, forward_same_loss=ft,
         ratio_to_forward=gt["median_s"] / (ft or fwd)["median_s"],
+        ratio_to_forward_paired_median=paired_ratio(gt, ft) if ft else None,
         ratio_to_forward_simulate=gt["median_s"] / fwd["median_s"],
         memory=dict(
             grad_xla=memory(grad.lower(*p0).compile()),
@@ -290,11 +302,13 @@ def report(res, path):
                                           f"(modal analysis + buckling check + crossing)"),
         ("NumPy direct FE", f"{n['median_s'] * 1e3:.1f} ms (min {n['min_s'] * 1e3:.1f})"),
         ("speed-up vs NumPy", f"{res['speedup_vs_numpy']['median']:.1f}x median, "
+                              f"{res['speedup_vs_numpy']['paired_median']:.1f}x paired, "
                               f"{res['speedup_vs_numpy']['min']:.1f}x min/min, "
                               f"{res['speedup_vs_numpy']['new_bridge_median']:.1f}x new bridge"),
         ("agreement (rel rms)", ", ".join(f"{k} {v:.1e}" for k, v in res["agreement_jax_vs_numpy"].items())),
         ("gradient (ks, P)", f"{g['time']['median_s'] * 1e3:.1f} ms = {g['ratio_to_forward']:.2f}x "
-                             f"forward of the same loss"),
+                             "forward of the same loss" + ("" if g["ratio_to_forward_paired_median"] is None
+                             else f" ({g['ratio_to_forward_paired_median']:.2f}x paired)")),
         ("gradient by JAX's transpose", "-" if not g.get("time_jax_transpose") else
          f"{g['time_jax_transpose']['median_s'] * 1e3:.1f} ms (simulate(adjoint=False); "
          f"rel. diff {g['time_jax_transpose']['rel_diff_to_adjoint']:.1e})"),
