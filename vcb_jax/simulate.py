@@ -443,7 +443,7 @@ def crossing(cm: ContactModel, vehicle: Vehicle, dt, *, n_steps: int, profile: P
         interference_force: (n_t,) body force at the sample times, N, or None.
         block: steps per block (the reverse pass stores block-start states only);
             None: ``default_block(m)``.
-        adjoint: reverse mode by the hand-written adjoint (``_scan_adjoint``: 1.9-2.9x faster
+        adjoint: reverse mode by the hand-written adjoint (``_scan_adjoint``: 2.6-3.7x faster
             than JAX's transpose of the scan); False: JAX differentiates the scan (needed for
             forward mode: ``jax.jvp``, ``jax.jacfwd``). Values and gradients agree to rounding.
 
