@@ -390,8 +390,8 @@ def _scan_adjoint_bwd(res, cts):
             return Xn, (Xn, aux)
 
         _, (Xn, aux) = jax.lax.scan(recompute, X_start, ins)
-        Xb = jnp.concatenate([X_start[None], Xn[:-1]])      # the states the outputs read
         if p_bar is not None:
+            Xb = jnp.concatenate([X_start[None], Xn[:-1]])  # the states the outputs read
             A = dict(A, phi_p=A["phi_p"] + jnp.einsum(xb_spec, p_bar, Xb)[:, :m])
         (lam, A, pending), (c0_b, inv_den_b, rho_b, f_y_b, alpha_b, gamma_b) = jax.lax.scan(
             adj, (lam, A, pending), (ins, aux, y_bar, p_bar, v), reverse=True)
