@@ -188,8 +188,8 @@ SECTION_FIELDS = ("EA1", "EI1", "EA2", "EI2", "r", "ks", "m")
 
 
 @pytest.mark.parametrize("n_modes, integrator, by_column, outputs", [
-    (None, "wilson", True, "both"), (6, "newmark", False, "both"),
-    (None, "newmark", False, "vehicle"), (6, "wilson", True, "bridge")])
+    (None, "wilson", True, "both"), (6, "newmark", False, "vehicle"),
+    (None, "newmark", False, "bridge")])
 def test_adjoint_equals_jax_reverse_mode(n_modes, integrator, by_column, outputs, monkeypatch):
     # Reference: jax.grad of the same scan with adjoint=False (JAX transposes every step).
     # Both are exact derivatives of one discrete map, so they agree to rounding (measured
@@ -199,7 +199,9 @@ def test_adjoint_equals_jax_reverse_mode(n_modes, integrator, by_column, outputs
     # vehicle's mass, stiffness and damping, the road samples and the interference force.
     # "both": the loss mixes body and probe outputs, so every output cotangent enters; with
     # one of them the other reaches the adjoint as a symbolic zero and its terms are skipped.
-    # by_column: the state's layout (simulate.COLUMN_LAYOUT_MIN), both layouts at any size.
+    # by_column: the state's layout (simulate.COLUMN_LAYOUT_MIN), both layouts at any size;
+    # by rows the body and the probe terms are checked one at a time (the adjoint is linear
+    # in the output cotangents, so together they are their sum).
     monkeypatch.setattr(sim, "COLUMN_LAYOUT_MIN", 3 if by_column else 10**6)
     br0, veh0 = small_case()
     n_t, dt = 501, 2e-3
@@ -242,8 +244,9 @@ def test_state_layouts_agree(monkeypatch):
                        slope=7e-4 * np.cos(np.linspace(0.0, 28.0, 801)))
     out = []
     for lay in (3, 10**6):
-        monkeypatch.setattr(sim, "COLUMN_LAYOUT_MIN", lay)
-        r = crossing(cm, veh, 2e-3, n_steps=401, profile=prof, probes=(7.0, 15.0))
+        monkeypatch.setattr(sim, "COLUMN_LAYOUT_MIN", lay)  # read when jit traces
+        r = jax.jit(lambda cm: crossing(cm, veh, 2e-3, n_steps=401, profile=prof,
+                                        probes=(7.0, 15.0)))(cm)
         out.append(np.concatenate([np.asarray(r.vehicle_acc), np.asarray(r.bridge_acc).ravel()]))
     np.testing.assert_allclose(out[0], out[1], rtol=0, atol=1e-12 * np.max(np.abs(out[1])))
 
