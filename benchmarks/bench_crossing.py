@@ -8,15 +8,17 @@ Measured, in one process, on the same machine:
 
 - compile: first ``simulate`` call minus the median later call (plus, separately, the first
   call of the buckling check that ``simulate`` runs on concrete inputs);
-- forward: median of 9 jitted ``simulate`` runs (``block_until_ready``), every mode, on
+- forward: median of 10 jitted ``simulate`` runs (``block_until_ready``), every mode, on
   one bridge (its modal model is cached after the first call), and again with a new bridge
   each call (ks perturbed by 1e-9: eigen-analysis, buckling check and crossing);
-- NumPy baseline: ``reference.crossing_numpy`` (direct FE, banded Cholesky, median of 3),
-  timed in alternation with the forward (3 rounds of 3 forward runs and 1 NumPy run, so both
-  see the same load of a shared machine), and the speed-up; also the agreement of the two
-  (rms of the difference / rms of the signal);
+- NumPy baseline: ``reference.crossing_numpy`` (direct FE, banded Cholesky, median of 5),
+  timed in alternation with the forward (5 rounds of 2 forward runs and 1 NumPy run, so both
+  see the same load of a shared machine), and the speed-up as the ratio of the medians and as
+  the median of the per-round ratios ("paired"); also the agreement of the two (rms of the
+  difference / rms of the signal);
 - gradient: ``jax.grad`` of sum(vehicle_acc**2) w.r.t. (ks, prestress) through ``simulate``
-  (7 runs alternating with 7 of the forward of the same loss; the ratio of the medians), the
+  (11 runs alternating with 11 of the forward of the same loss; the ratio of the medians and
+  the paired ratio), the
   same by JAX's transpose of the scan (``simulate(adjoint=False)``); XLA temp buffer size
   from ``compiled.memory_analysis()`` and the process peak RSS from ``resource.getrusage``,
   with a no-checkpoint run for comparison;

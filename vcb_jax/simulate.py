@@ -147,9 +147,9 @@ def _profile_at(profile: Profile | None, x):
 BLOCK_STATE_BYTES = 224 * 1024
 """Bytes of the states a block of the reverse pass recomputes (block x 3 x (m + 2) float64)
 that ``default_block`` stays under. The forward pass does not depend on the block length (one
-XLA kernel, ``xla_flags``); the reverse pass keeps a block's states in cache: on the 2-core
-Xeon of the benchmarks, Jiubao with every mode, 140-157 ms at 24 or 48 steps, 149-163 at 96,
-171-182 at 192 (the gradient of a crossing, modal model fixed)."""
+XLA kernel, ``xla_flags``); the reverse pass keeps a block's states in cache. Chosen on the
+2-core Xeon of the benchmarks with the row-layout adjoint (Jiubao, every mode: 140-157 ms at 24
+or 48 steps, 171-182 at 192); with the current adjoint 24-160 steps are within the noise."""
 
 
 def default_block(n_modes: int) -> int:
@@ -307,8 +307,9 @@ def _scan_adjoint(X0, xs, P, K):
     Reverse pass, block by block from the end: recompute the block's states from its stored
     start (keeping the vectors S, phi_c, phi_x, hd, bq of each step), then run the adjoint
     recursion of ``_step`` backwards: one reduction per step, like the forward, and the
-    parameter cotangents accumulated in its carry (the contact rows of phi_elem in place, the
-    rest as vectors summed once), so that only six scalars per step leave the block; their
+    parameter cotangents accumulated in its carry (the contact rows of phi_elem in place, one
+    step late, the rest as vectors summed once), so that only six scalars per step leave the
+    block; their
     block-level chain rule is ``jax.vjp`` of ``_block_scalars``. The scheme constants K carry
     no gradient, nor do the contact positions (``crossing`` stops dt, theta, speed and
     acceleration).
@@ -324,13 +325,15 @@ def _scan_adjoint_fwd(X0, xs, P, K):
     return (Y, Pr), (starts, xs, P, K)
 
 
+def _add_row(acc, j, row):
+    """acc[j] += row as an in-place update (XLA:CPU compiles a loop with a scatter inside it
+    thunk by thunk)."""
+    return jax.lax.dynamic_update_index_in_dim(acc, acc[j] + row, j, 0)
+
+
 def _add_rows(acc, idx, rows):
-    """acc[idx[k]] += rows[k], k in order: ``acc.at[idx].add(rows)`` as a loop of in-place
-    updates (XLA:CPU compiles a loop with a scatter inside it thunk by thunk)."""
-    def add(acc, i):
-        j, row = i
-        return jax.lax.dynamic_update_index_in_dim(acc, acc[j] + row, j, 0), None
-    return jax.lax.scan(add, acc, (idx, rows))[0]
+    """acc[idx[k]] += rows[k], k in order: ``acc.at[idx].add(rows)`` as a loop of ``_add_row``."""
+    return jax.lax.scan(lambda acc, i: (_add_row(acc, *i), None), acc, (idx, rows))[0]
 
 
 def _scan_adjoint_bwd(res, cts):
@@ -349,9 +352,7 @@ def _scan_adjoint_bwd(res, cts):
     def add_row(T, pending):
         """T[e] += nn x phc_bar + nx x phx_bar: the contact rows' cotangent of one step."""
         e, w, vb = pending
-        row = jax.lax.dynamic_index_in_dim(T, e, keepdims=False)
-        row = row + w[0][:, None] * vb[0] + w[1][:, None] * vb[1]
-        return jax.lax.dynamic_update_index_in_dim(T, row, e, 0)
+        return _add_row(T, e, w[0][:, None] * vb[0] + w[1][:, None] * vb[1])
 
     def adj(carry, i):
         # pending: the previous step's contact-row cotangent (element, (nn, nx), (phc_bar,
