@@ -17,7 +17,7 @@ Measured, in one process, on the same machine:
   the median of the per-round ratios ("paired"); also the agreement of the two (rms of the
   difference / rms of the signal);
 - gradient: ``jax.grad`` of sum(vehicle_acc**2) w.r.t. (ks, prestress) through ``simulate``
-  (11 runs alternating with 11 of the forward of the same loss; the ratio of the medians and
+  without probes (11 runs alternating with 11 of the forward of the same loss; the ratio of the medians and
   the paired ratio), the
   same by JAX's transpose of the scan (``simulate(adjoint=False)``); XLA temp buffer size
   from ``compiled.memory_analysis()`` and the process peak RSS from ``resource.getrusage``,
@@ -211,8 +211,10 @@ def main(argv=None):
 
     # --- reverse-mode gradient -----------------------------------------------------------------
     def loss(ks, prestress, block=None, adjoint=True):
+        # no probes: the loss reads the vehicle only, and with every mode the probe sums
+        # share the reduction of S (simulate._sum_and_probes), so unused probes are not free
         b = bridge.replace(section=bridge.section.replace(ks=ks), prestress=prestress)
-        return jnp.sum(vcb.simulate(b, vehicle, dt, probes=probes, t_end=t_end,
+        return jnp.sum(vcb.simulate(b, vehicle, dt, t_end=t_end,
                                     block=block, adjoint=adjoint).vehicle_acc ** 2)
 
     p0 = (jnp.asarray(float(bridge.section.ks)), jnp.asarray(float(bridge.prestress)))

@@ -236,8 +236,9 @@ def test_adjoint_equals_jax_reverse_mode(n_modes, integrator, by_column, outputs
 
 
 def test_state_layouts_agree(monkeypatch):
-    # The state by columns (m + 2, 3) and by rows (3, m + 2) is the same recursion with the
-    # same operations per entry: the responses agree to rounding (measured: bit for bit).
+    # The state by columns (m + 2, 3) and by rows (3, m + 2) is the same recursion; only the
+    # grouping of the S and probe sums differs (one reduction by column, _sum_and_probes), so
+    # the responses agree to rounding (measured: bit for bit on this case).
     br, veh = small_case()
     cm = contact_model(br, None)
     prof = vcb.Profile(x=np.linspace(0.0, 40.0, 801), r=1e-3 * np.sin(np.linspace(0.0, 28.0, 801)),

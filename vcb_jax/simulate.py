@@ -235,19 +235,50 @@ def _outer(vec, row, by_column=None):
     return row[:, None] * vec
 
 
-def _step(P, K, H, X, inp):
-    """One collocation step: state X (``_rows``) at t -> X at t + dt, and (S, phi_c, phi_x, hd,
-    bq): the contact force and the vectors the reverse pass reuses."""
+def _probe_table(phi_p, by_column):
+    """The probe shapes as ``_sum_and_probes`` takes them: (n_p, m + 2), zero at y and z, by
+    column; (n_p, m) by rows (padded, the vmapped 20-mode batches ran 3.7x slower)."""
+    return jnp.pad(phi_p, ((0, 0), (0, 2))) if by_column else phi_p
+
+
+def _sum_and_probes(X, terms, phi):
+    """(sum(terms), (3, n_p) probe values phi . (u, v, a) of the state X); phi from
+    ``_probe_table``. By column one reduction over the major axis of [terms, X phi]
+    (m + 2, 1 + 3 n_p), which XLA:CPU vectorises over the minor axis: one pass over the state
+    instead of two (Jiubao, every mode, one probe: the forward ~15 % faster), but the probes
+    are then computed even when unused. By rows two broadcast sums (XLA:CPU emits a small dot
+    inside a loop as a library call), so that JAX drops probes the caller does not use."""
+    n_p, k = phi.shape
+    if not _by_column(X.shape[0]):
+        return jnp.sum(terms), jnp.sum(X[:, None, :k] * phi[None], axis=-1)
+    prod = (X[:, None, :] * phi.T[:, :, None]).reshape(k, 3 * n_p)
+    sums = jnp.sum(jnp.concatenate([terms[:, None], prod], axis=1), axis=0)
+    return sums[0], sums[1:].reshape(n_p, 3).T
+
+
+def _step(P, K, H, X, inp, S=None, phi=None):
+    """One collocation step: state X (``_rows``) at t -> X at t + dt, (S, phi_c, phi_x, hd,
+    bq): the contact force and the vectors the reverse pass reuses, and the probe values of
+    X (3, n_p) when the probe table ``phi`` (``_probe_table``) is given, else None.
+
+    S: the contact force when it is known (the reverse pass recomputes a block with the
+    forward pass's S: no reduction, and the states come out bit for bit the same)."""
     e, nn, nx, c0, inv_den, rho, f_y, cvv = inp
     pb, E, adv = K["pb"], K["E"], K["adv"]
     phc, phx, a, b, G = _contact_vectors(P, K, e, nn, nx, rho, cvv)
     u, v, a_ = _rows(X)
     hd = H[0] * u + H[1] * v + H[2] * a_     # collocation solution without contact force
     bq = pb[0] * u + pb[1] * v + pb[2] * a_  # velocity predictor
-    S = (jnp.sum(a * hd + b * bq) + c0) * inv_den
+    probes = None
+    if S is None:
+        if phi is None:
+            total = jnp.sum(a * hd + b * bq)
+        else:
+            total, probes = _sum_and_probes(X, a * hd + b * bq, phi)
+        S = (total + c0) * inv_den
     u_tau = E * hd + G * S + f_y * K["e_y"]
     Xn = _outer(u, adv[:, 0]) + _outer(v, adv[:, 1]) + _outer(a_, adv[:, 2]) + _outer(u_tau, adv[:, 3])
-    return Xn, (S, phc, phx, hd, bq)
+    return Xn, (S, phc, phx, hd, bq), probes
 
 
 def _block_inputs(P, e, nn, nx, r, dr, f, v):
@@ -256,15 +287,8 @@ def _block_inputs(P, e, nn, nx, r, dr, f, v):
     return args, (e, nn, nx) + _block_scalars(*args)
 
 
-def _outputs(X, m, phi_p):
-    """Body (3,) and probe (3, n_p) values of a state (a broadcast sum: XLA:CPU emits a
-    small dot inside a loop as a library call)."""
-    rows = X.T if _by_column(m + 2) else X  # (3, m + 2)
-    return rows[:, m], jnp.sum(rows[:, None, :m] * phi_p[None], axis=-1)
-
-
 def _outputs_bar(y_bar, p_bar, e_y, phi_p_pad):
-    """The cotangent (3, m + 2) of a state from those of its ``_outputs`` (3,) and (3, n_p)
+    """The cotangent (3, m + 2) of a state from those of its body (3,) and probe (3, n_p) values
     (None: zero)."""
     ct = 0.0 if y_bar is None else _outer(e_y, y_bar, False)
     for p in range(phi_p_pad.shape[0] if p_bar is not None else 0):
@@ -274,29 +298,30 @@ def _outputs_bar(y_bar, p_bar, e_y, phi_p_pad):
 
 def _blocks(X0, xs, P, K, checkpoint=False):
     """Forward pass over the blocks of steps: (block-start states, body (nb, block, 3),
-    probes (nb, block, 3, n_p)), the outputs read from the state at the start of each step.
-    ``checkpoint``: JAX's reverse pass recomputes each block from its start instead of
-    storing every step."""
+    probes (nb, block, 3, n_p), S (nb, block)), the outputs read from the state at the start
+    of each step. ``checkpoint``: JAX's reverse pass recomputes each block from its start
+    instead of storing every step."""
     m = P["phi_p"].shape[-1]
     H = _H(P, K)
+    phi = _probe_table(P["phi_p"], _by_column(m + 2))
 
     def run_block(X, inp):
         _, ins = _block_inputs(P, *inp)
 
         def step(X, i):
-            Xn, _ = _step(P, K, H, X, i)
-            return Xn, _outputs(X, m, P["phi_p"])
+            Xn, (S, *_), probes = _step(P, K, H, X, i, phi=phi)
+            return Xn, (X[m] if _by_column(m + 2) else X[:, m], probes, S)  # body (3,)
 
         Xe, out = jax.lax.scan(step, X, ins)
         return Xe, (X, out)
 
-    _, (starts, (Y, Pr)) = jax.lax.scan(jax.checkpoint(run_block) if checkpoint else run_block, X0, xs)
-    return starts, Y, Pr
+    _, (starts, (Y, Pr, S)) = jax.lax.scan(jax.checkpoint(run_block) if checkpoint else run_block, X0, xs)
+    return starts, Y, Pr, S
 
 
 def _scan_autodiff(X0, xs, P, K):
     """The crossing scan differentiated by JAX (forward and reverse mode)."""
-    _, Y, Pr = _blocks(X0, xs, P, K, checkpoint=True)
+    _, Y, Pr, _ = _blocks(X0, xs, P, K, checkpoint=True)
     return Y, Pr
 
 
@@ -305,24 +330,23 @@ def _scan_adjoint(X0, xs, P, K):
     """The crossing scan with a hand-written reverse pass (same values as ``_scan_autodiff``).
 
     Reverse pass, block by block from the end: recompute the block's states from its stored
-    start (keeping the vectors S, phi_c, phi_x, hd, bq of each step), then run the adjoint
-    recursion of ``_step`` backwards: one reduction per step, like the forward, and the
-    parameter cotangents accumulated in its carry (the contact rows of phi_elem in place, one
-    step late, the rest as vectors summed once), so that only six scalars per step leave the
-    block; their
-    block-level chain rule is ``jax.vjp`` of ``_block_scalars``. The scheme constants K carry
+    start with the forward pass's S (no reduction; keeping the vectors phi_c, phi_x, hd, bq of
+    each step), then run the adjoint recursion of ``_step`` backwards: one reduction per step,
+    like the forward, and the parameter cotangents accumulated in its carry (the contact rows
+    of phi_elem in place, one step late, the rest as vectors summed once), so that only six
+    scalars per step leave the block; their block-level chain rule is ``jax.vjp`` of ``_block_scalars``. The scheme constants K carry
     no gradient, nor do the contact positions (``crossing`` stops dt, theta, speed and
     acceleration).
     """
-    _, Y, Pr = _blocks(X0, xs, P, K)
+    _, Y, Pr, _ = _blocks(X0, xs, P, K)
     return Y, Pr
 
 
 def _scan_adjoint_fwd(X0, xs, P, K):
     # symbolic_zeros: the arguments arrive as CustomVJPPrimal (value, perturbed)
     X0, xs, P, K = jax.tree_util.tree_map(lambda a: a.value, (X0, xs, P, K))
-    starts, Y, Pr = _blocks(X0, xs, P, K)
-    return (Y, Pr), (starts, xs, P, K)
+    starts, Y, Pr, S = _blocks(X0, xs, P, K)
+    return (Y, Pr), (starts, S, xs, P, K)
 
 
 def _add_row(acc, j, row):
@@ -337,9 +361,10 @@ def _add_rows(acc, idx, rows):
 
 
 def _scan_adjoint_bwd(res, cts):
-    starts, xs, P, K = res
+    starts, S_all, xs, P, K = res
     # an output the loss does not use arrives as a SymbolicZero (JAX also drops it from the
-    # forward pass): its terms are left out (None) instead of adding zeros at every step
+    # forward pass where it can, ``_sum_and_probes``): its terms are left out (None) instead
+    # of adding zeros at every step
     Ybar, Prbar = (None if isinstance(c, jax.custom_derivatives.SymbolicZero) or c.size == 0
                    else c for c in cts)
     m = P["phi_p"].shape[-1]
@@ -384,13 +409,14 @@ def _scan_adjoint_bwd(res, cts):
 
     def block_bwd(carry, inp):
         lam, A, pending = carry
-        X_start, (e, nn, nx, r, dr, f, v), y_bar, p_bar = inp
+        X_start, S_block, (e, nn, nx, r, dr, f, v), y_bar, p_bar = inp
         args, ins = _block_inputs(P, e, nn, nx, r, dr, f, v)
+
         def recompute(X, i):
-            Xn, aux = _step(P, K, H, X, i)
+            Xn, aux, _ = _step(P, K, H, X, i[0], S=i[1])
             return Xn, (Xn, aux)
 
-        _, (Xn, aux) = jax.lax.scan(recompute, X_start, ins)
+        _, (Xn, aux) = jax.lax.scan(recompute, X_start, (ins, S_block))
         if p_bar is not None:
             Xb = jnp.concatenate([X_start[None], Xn[:-1]])  # the states the outputs read
             A = dict(A, phi_p=A["phi_p"] + jnp.einsum(xb_spec, p_bar, Xb)[:, :m])
@@ -409,7 +435,7 @@ def _scan_adjoint_bwd(res, cts):
               bq=jnp.zeros_like(g_c), scalars=jnp.zeros(3))
     pending0 = (jnp.zeros((), xs[0].dtype), jnp.zeros((2, 4)), jnp.zeros((2, m + 2)))
     (lam, A, pending), (r_b, dr_b, f_b) = jax.lax.scan(
-        block_bwd, (jnp.zeros((3, m + 2)), A0, pending0), (starts, xs, Ybar, Prbar), reverse=True)
+        block_bwd, (jnp.zeros((3, m + 2)), A0, pending0), (starts, S_all, xs, Ybar, Prbar), reverse=True)
     A["phi_elem"] = add_row(A["phi_elem"], pending)
     k_b, cv_b, gam_b = A.pop("scalars")
     A["kappa"] = jnp.sum(A["kappa"]) + k_b
