@@ -470,7 +470,7 @@ def crossing(cm: ContactModel, vehicle: Vehicle, dt, *, n_steps: int, profile: P
         interference_force: (n_t,) body force at the sample times, N, or None.
         block: steps per block (the reverse pass stores block-start states only);
             None: ``default_block(m)``.
-        adjoint: reverse mode by the hand-written adjoint (``_scan_adjoint``: 2.6-3.7x faster
+        adjoint: reverse mode by the hand-written adjoint (``_scan_adjoint``: ~3x faster
             than JAX's transpose of the scan); False: JAX differentiates the scan (needed for
             forward mode: ``jax.jvp``, ``jax.jacfwd``). Values and gradients agree to rounding.
 
@@ -589,7 +589,9 @@ def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None 
         bridge, vehicle: the models.
         dt: time step, s (> 0).
         roughness: road profile from the entry (must cover the whole run), or None (smooth).
-        probes: bridge positions to record, m from the left end (within the bridge).
+        probes: bridge positions to record, m from the left end (within the bridge). From
+            ``COLUMN_LAYOUT_MIN`` - 2 modes they share the contact force's sum and cost their
+            time even in a loss that does not read them: ask only for those you use.
         t_end: record length, s (default: until the vehicle leaves the bridge).
         interference_force: body force at each sample time, N, shape (n_t,), or None.
         n_modes: modes kept (None: all, an exact change of variables of the FE model).
