@@ -17,11 +17,11 @@ Measured, in one process, on the same machine:
   the median of the per-round ratios ("paired"); also the agreement of the two (rms of the
   difference / rms of the signal);
 - gradient: ``jax.grad`` of sum(vehicle_acc**2) w.r.t. (ks, prestress) through ``simulate``
-  without probes (11 runs alternating with 11 of the forward of the same loss; the ratio of the medians and
-  the paired ratio), the
-  same by JAX's transpose of the scan (``simulate(adjoint=False)``); XLA temp buffer size
-  from ``compiled.memory_analysis()`` and the process peak RSS from ``resource.getrusage``,
-  with a no-checkpoint run for comparison;
+  without probes (11 runs alternating with 11 of the forward of the same loss; the ratio of
+  the medians and the paired ratio), the same by JAX's transpose of the scan
+  (``simulate(adjoint=False)``); XLA temp buffer size from ``compiled.memory_analysis()``
+  and the process peak RSS from ``resource.getrusage``, with a no-checkpoint run for
+  comparison;
 - truncated basis (20 modes, static correction): ``simulate(n_modes=20)`` and the pure kernel
   ``simulate.crossing`` under ``jax.jit(jax.vmap(...))`` over a batch of ISO 8608 profiles,
   batch 1, 16, 64: crossings per second.

@@ -237,7 +237,8 @@ def _outer(vec, row, by_column=None):
 
 def _probe_table(phi_p, by_column):
     """The probe shapes as ``_sum_and_probes`` takes them: (n_p, m + 2), zero at y and z, by
-    column; (n_p, m) by rows (padded, the vmapped 20-mode batches ran 3.7x slower)."""
+    column; (n_p, m) by rows (zero-padded to m + 2, the vmapped 20-mode batches ran 3.7x
+    slower)."""
     return jnp.pad(phi_p, ((0, 0), (0, 2))) if by_column else phi_p
 
 
@@ -334,9 +335,9 @@ def _scan_adjoint(X0, xs, P, K):
     each step), then run the adjoint recursion of ``_step`` backwards: one reduction per step,
     like the forward, and the parameter cotangents accumulated in its carry (the contact rows
     of phi_elem in place, one step late, the rest as vectors summed once), so that only six
-    scalars per step leave the block; their block-level chain rule is ``jax.vjp`` of ``_block_scalars``. The scheme constants K carry
-    no gradient, nor do the contact positions (``crossing`` stops dt, theta, speed and
-    acceleration).
+    scalars per step leave the block; their block-level chain rule is ``jax.vjp`` of
+    ``_block_scalars``. The scheme constants K carry no gradient, nor do the contact
+    positions (``crossing`` stops dt, theta, speed and acceleration).
     """
     _, Y, Pr, _ = _blocks(X0, xs, P, K)
     return Y, Pr
