@@ -221,9 +221,10 @@ def _by_column(n_cols: int) -> bool:
     return n_cols >= COLUMN_LAYOUT_MIN
 
 
-def _rows(X, by_column=None):
-    """(u, v, a): the three (m + 2,) rows of a state in either layout (None: by its size)."""
-    if _by_column(max(X.shape)) if by_column is None else by_column:
+def _rows(X):
+    """(u, v, a): the three (m + 2,) rows of a state in either layout (told apart by its
+    leading size: m + 2 by column, 3 by rows)."""
+    if _by_column(X.shape[0]):
         return X[:, 0], X[:, 1], X[:, 2]
     return X[0], X[1], X[2]
 
