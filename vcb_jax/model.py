@@ -12,42 +12,17 @@ import dataclasses
 import math
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["Section", "Bridge", "Vehicle", "Profile", "concrete_float"]
+from vcb_jax.checks import concrete_float, integer, number, real_sequence
+
+__all__ = ["Section", "Bridge", "Vehicle", "Profile", "concrete_float", "physically_valid"]
 
 
-def concrete_float(value):
-    """The value as a Python float when it is a concrete scalar, else None (tracer, array)."""
-    if isinstance(value, jax.core.Tracer):
-        return None
-    if isinstance(value, (bool, np.bool_)):
-        return None
-    if isinstance(value, (int, float, np.integer, np.floating)):
-        return float(value)
-    if isinstance(value, (np.ndarray, jax.Array)):
-        if value.ndim == 0 and value.dtype.kind in "fiu":
-            return float(value)
-    return None
-
-
-def _check(cls_name, field, value, *, low=None, low_inclusive=False, high=None,
-           high_inclusive=False, allowed=None):
-    """Raise ValueError naming the field, the value and the allowed range (concrete values only)."""
-    v = concrete_float(value)
-    if v is None:
-        return
-    ok = math.isfinite(v)
-    if ok and low is not None:
-        ok = v >= low if low_inclusive else v > low
-    if ok and high is not None:
-        ok = v <= high if high_inclusive else v < high
-    if not ok:
-        if allowed is None:
-            lo = "" if low is None else (f"{low:g} <= " if low_inclusive else f"{low:g} < ")
-            hi = "" if high is None else (f" <= {high:g}" if high_inclusive else f" < {high:g}")
-            allowed = f"{lo}{field}{hi}" if (lo or hi) else "a finite number"
-        raise ValueError(f"{cls_name}.{field} = {value!r} is out of range; allowed: {allowed} (finite)")
+def _check(cls_name, field, value, **bounds):
+    """``checks.number`` for a dataclass field (refuses non-numbers; traced values pass)."""
+    number(cls_name, field, value, **bounds)
 
 
 def _pytree(cls, static):
@@ -123,24 +98,14 @@ class Bridge:
 
     def __post_init__(self):
         spans = self.spans
-        if isinstance(spans, (int, float, np.integer, np.floating)):
+        if isinstance(spans, (int, float, np.integer, np.floating)) and not isinstance(spans, (bool, np.bool_)):
             spans = (spans,)
-        try:
-            spans = tuple(float(s) for s in spans)
-        except (TypeError, ValueError):
-            raise ValueError(f"Bridge.spans = {self.spans!r} must be a sequence of span lengths in m") from None
-        if not spans:
-            raise ValueError("Bridge.spans = () is empty; allowed: one or more span lengths > 0 m")
-        for s in spans:
-            if not (math.isfinite(s) and s > 0):
-                raise ValueError(f"Bridge.spans contains {s!r}; allowed: span lengths 0 < L (m, finite)")
+        spans = real_sequence("Bridge", "spans", spans, low=0.0, unit="m")
         object.__setattr__(self, "spans", spans)
         if self.section is not None and not isinstance(self.section, Section):
             raise ValueError(f"Bridge.section must be a Section, got {type(self.section).__name__}")
-        n = self.elements_per_span
-        if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 2:
-            raise ValueError(f"Bridge.elements_per_span = {n!r} is out of range; allowed: integer >= 2")
-        object.__setattr__(self, "elements_per_span", int(n))
+        n = integer("Bridge", "elements_per_span", self.elements_per_span, low=2)
+        object.__setattr__(self, "elements_per_span", n)
         _check("Bridge", "prestress", self.prestress, low=0.0, low_inclusive=True)
         _check("Bridge", "damping_ratio", self.damping_ratio, low=0.0, low_inclusive=True, high=1.0)
 
@@ -242,11 +207,20 @@ class Profile:
 
     def __post_init__(self):
         x, r, s = self.x, self.r, self.slope
+        for name, a in (("x", x), ("r", r)):
+            if isinstance(a, (str, bytes, bool, complex, dict, set, int, float, type(None))):
+                raise ValueError(f"Profile.{name} = {a!r} is not an array ({type(a).__name__}); "
+                                 "allowed: 1-D array of >= 2 finite numbers")
         arraylike = (np.ndarray, jax.Array, list, tuple)
         if not (isinstance(x, arraylike) and isinstance(r, arraylike)) or any(
                 isinstance(a, jax.core.Tracer) for a in (x, r, s)):
             return  # traced or placeholder leaves (inside jit/vmap/tree ops): nothing to check
-        xa, ra = np.asarray(x, dtype=float), np.asarray(r, dtype=float)
+        try:
+            xa, ra = np.asarray(x, dtype=float), np.asarray(r, dtype=float)
+            sa = None if s is None else np.asarray(s, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError("Profile.x, Profile.r and Profile.slope must be arrays of real numbers, got "
+                             f"{type(x).__name__}, {type(r).__name__}, {type(s).__name__}") from None
         if xa.ndim > 1:
             return  # a batch of profiles rebuilt by vmap: each member was checked on creation
         if xa.ndim != 1 or ra.shape != xa.shape or xa.size < 2:
@@ -257,7 +231,6 @@ class Profile:
         dxs = np.diff(xa)
         if np.any(dxs <= 0):
             raise ValueError("Profile.x must be strictly increasing")
-        sa = None if s is None else np.asarray(s, dtype=float)
         if sa is not None and (sa.shape != xa.shape or not np.all(np.isfinite(sa))):
             raise ValueError(f"Profile.slope must be finite with the shape of x {xa.shape}, got {sa.shape}")
         if np.ptp(dxs) > 1e-9 * max(1.0, abs(xa).max()):
@@ -281,3 +254,31 @@ class Profile:
 
 
 _pytree(Profile, ())
+
+
+# field -> (lower bound, bound allowed) of the constructors' checks, for ``physically_valid``
+_LOWER_BOUNDS = {
+    Section: {"EA1": (0.0, False), "EI1": (0.0, False), "EA2": (0.0, False), "EI2": (0.0, False),
+              "r": (0.0, False), "ks": (0.0, True), "m": (0.0, False)},
+    Bridge: {"prestress": (0.0, True), "damping_ratio": (0.0, True)},
+    Vehicle: {"mass": (0.0, False), "stiffness": (0.0, False), "damping": (0.0, True), "speed": (0.0, False)},
+}
+
+
+def physically_valid(bridge, vehicle):
+    """Traced bool: every leaf of ``bridge`` and ``vehicle`` finite and within the constructors'
+    lower bounds (and Bridge.damping_ratio < 1). The kernel's guard for values that arrive
+    traced, where the constructors cannot raise; ``bridge`` may be None (vehicle only). Leaves
+    of other vehicle types are checked for finiteness only."""
+    ok = jnp.array(True)
+    for obj in (bridge, vehicle, None if bridge is None else bridge.section):
+        if obj is None:
+            continue
+        for leaf in jax.tree_util.tree_leaves(obj):
+            ok = ok & jnp.all(jnp.isfinite(jnp.asarray(leaf, float)))
+        for field, (low, inclusive) in _LOWER_BOUNDS.get(type(obj), {}).items():
+            v = jnp.asarray(getattr(obj, field), float)
+            ok = ok & jnp.all(v >= low if inclusive else v > low)
+    if bridge is not None:
+        ok = ok & jnp.all(jnp.asarray(bridge.damping_ratio, float) < 1.0)
+    return ok

@@ -56,8 +56,9 @@ def scenario_from_args(args):
     from vcb_jax.cli import config
 
     if args.config is not None:
-        if not args.config.exists():
-            raise UsageError(f"--config {args.config}: no such file")
+        if not args.config.is_file():
+            what = "a folder, not a file" if args.config.is_dir() else "no such file"
+            raise UsageError(f"--config {args.config}: {what}")
         try:
             return config.load(args.config)
         except tomllib.TOMLDecodeError as exc:

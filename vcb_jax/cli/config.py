@@ -18,6 +18,7 @@ import tomllib
 from types import MappingProxyType
 
 from vcb_jax import presets
+from vcb_jax.checks import integer, number, real_sequence, string
 from vcb_jax.model import Bridge, Section, Vehicle
 
 __all__ = ["load", "SIMULATION_KEYS", "ROUGHNESS_KEYS"]
@@ -36,6 +37,40 @@ def _check_keys(table: dict, valid, where: str):
         raise ValueError(f"unknown key(s) {', '.join(unknown)} in [{where}]; valid keys: {', '.join(valid)}")
 
 
+def _table(data: dict, key: str, where: str) -> dict:
+    """``data[key]`` as a dict (empty when absent); ValueError naming it when it is not a table."""
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise ValueError(f"{where}{key} = {value!r} is not a table; write it as [{where}{key}]")
+    return dict(value)
+
+
+def _check_values(top: dict, sim: dict, rough: dict) -> None:
+    """Types and ranges of the values the dataclasses do not check themselves (one message
+    format, ``vcb_jax.checks``): strings at the top level, [simulation] and [roughness]."""
+    for key in ("preset", "name", "description"):
+        if key in top:
+            string("", key, top[key])
+    checks = {"dt": lambda v: number("simulation", "dt", v, low=0.0, unit="s"),
+              "t_end": lambda v: number("simulation", "t_end", v, low=0.0, unit="s"),
+              "probes": lambda v: real_sequence("simulation", "probes", v, low=0.0, low_inclusive=True, unit="m"),
+              "integrator": lambda v: string("simulation", "integrator", v, ("wilson", "newmark")),
+              "theta": lambda v: number("simulation", "theta", v, low=1.37, low_inclusive=True),
+              "n_modes": lambda v: integer("simulation", "n_modes", v, low=1)}
+    for key, value in sim.items():
+        checks[key](value)
+    checks = {"grade": lambda v: string("roughness", "grade", v),
+              "coefficients": lambda v: string("roughness", "coefficients", v, ("iso", "yang", "pan")),
+              "band": lambda v: real_sequence("roughness", "band", v, min_len=2, max_len=2, low=0.0,
+                                              unit="cycle/m"),
+              "n_harmonics": lambda v: integer("roughness", "n_harmonics", v, low=1),
+              "dx": lambda v: number("roughness", "dx", v, low=0.0, unit="m"),
+              "seed": lambda v: integer("roughness", "seed", v, low=0),
+              "method": lambda v: string("roughness", "method", v, ("harmonic", "fft"))}
+    for key, value in rough.items():
+        checks[key](value)
+
+
 def load(path) -> tuple[presets.Scenario, dict]:
     """Read a scenario file.
 
@@ -48,25 +83,35 @@ def load(path) -> tuple[presets.Scenario, dict]:
 
 
 def from_dict(data: dict) -> tuple[presets.Scenario, dict]:
+    """(scenario, settings) from the parsed TOML; ValueError naming the key for a wrong key,
+    type or range."""
+    if not isinstance(data, dict):
+        raise ValueError(f"the config is {type(data).__name__}, not a table of keys")
     _check_keys(data, _TOP_KEYS, "top level")
+    sim = _table(data, "simulation", "")
+    _check_keys(sim, SIMULATION_KEYS, "simulation")
+    rough = _table(data, "roughness", "")
+    _check_keys(rough, ROUGHNESS_KEYS, "roughness")
+    _check_values(data, sim, rough)
     base = presets.get(data["preset"]) if "preset" in data else None
-    b = dict(data.get("bridge", {}))
+    b = _table(data, "bridge", "")
     _check_keys(b, _BRIDGE_KEYS, "bridge")
-    s = dict(b.pop("section", {}))
+    s = _table(b, "section", "bridge.")
+    b.pop("section", None)
     _check_keys(s, _SECTION_KEYS, "bridge.section")
+    if "spans" in b:
+        b["spans"] = real_sequence("bridge", "spans", b["spans"], low=0.0, unit="m")
     if base is not None:
         section = dataclasses.replace(base.bridge.section, **s)
-        fields = {k: (tuple(v) if k == "spans" else v) for k, v in b.items()}
-        bridge = dataclasses.replace(base.bridge, section=section, **fields)
+        bridge = dataclasses.replace(base.bridge, section=section, **b)
     else:
         missing = [k for k in _SECTION_KEYS if k not in s]
         if missing:
             raise ValueError(f"[bridge.section] lacks {', '.join(missing)} (no preset to start from)")
         if "spans" not in b:
             raise ValueError("[bridge] lacks spans (no preset to start from)")
-        b["spans"] = tuple(b["spans"])
         bridge = Bridge(section=Section(**s), **b)
-    v = dict(data.get("vehicle", {}))
+    v = _table(data, "vehicle", "")
     _check_keys(v, _VEHICLE_KEYS, "vehicle")
     if "damping" in v and "damping_ratio" in v:
         raise ValueError("[vehicle] give damping (N s/m) or damping_ratio, not both")
@@ -81,10 +126,6 @@ def from_dict(data: dict) -> tuple[presets.Scenario, dict]:
     if ratio is not None:
         vehicle = Vehicle.from_damping_ratio(vehicle.mass, vehicle.stiffness, ratio,
                                              speed=vehicle.speed, acceleration=vehicle.acceleration)
-    sim = dict(data.get("simulation", {}))
-    _check_keys(sim, SIMULATION_KEYS, "simulation")
-    rough = dict(data.get("roughness", {}))
-    _check_keys(rough, ROUGHNESS_KEYS, "roughness")
     dt = float(sim.get("dt", base.dt if base else 1e-3))
     probes = tuple(sim.get("probes", base.probes if base else (bridge.length / 2,)))
     scenario = presets.Scenario(

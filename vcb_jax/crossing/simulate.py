@@ -28,13 +28,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vcb_jax.checks import number
 from vcb_jax.crossing.adjoint import scan_adjoint, scan_autodiff
 from vcb_jax.crossing.contact import ContactModel, contact_model, contact_shapes, probe_shapes, profile_at
 from vcb_jax.crossing.kernel import GRAVITY, KernelParams, Layout, SchemeRows, default_block
 from vcb_jax.crossing.schemes import scheme
 from vcb_jax.fe.assembly import mesh
 from vcb_jax.fe.modal import check_prestress
-from vcb_jax.model import Bridge, Profile, Vehicle, concrete_float
+from vcb_jax.model import Bridge, Profile, Vehicle, concrete_float, physically_valid
 
 __all__ = ["simulate", "Response", "ContactModel", "contact_model", "crossing", "n_steps_for",
            "exit_time", "default_block", "GRAVITY", "cache_info", "clear_cache"]
@@ -156,7 +157,7 @@ def crossing(cm: ContactModel, vehicle: Vehicle, dt, *, n_steps: int, profile: P
     y, yd, ydd = Y[:, 0], Y[:, 1], Y[:, 2]
     t = jnp.arange(n_t) * dt
     force = -mv * (GRAVITY + ydd) + f_all[:n_t]
-    finite = jnp.all(jnp.isfinite(ydd)) & jnp.all(jnp.isfinite(Pr))
+    finite = jnp.all(jnp.isfinite(ydd)) & jnp.all(jnp.isfinite(Pr)) & physically_valid(None, vehicle)
     return Response(t=t, x=v0 * t + 0.5 * acc * t**2, vehicle_disp=y, vehicle_vel=yd,
                     vehicle_acc=ydd, contact_force=force, bridge_disp=Pr[:, 0], bridge_vel=Pr[:, 1],
                     bridge_acc=Pr[:, 2], probes=jnp.asarray(probes, float).reshape(n_p), finite=finite)
@@ -167,9 +168,10 @@ def crossing(cm: ContactModel, vehicle: Vehicle, dt, *, n_steps: int, profile: P
 def _simulate(bridge, vehicle, dt, theta, profile, interference_force, probes, *, n_steps,
               n_modes, correction, integrator, block, adjoint):
     cm = contact_model(bridge, n_modes, correction)
-    return crossing(cm, vehicle, dt, n_steps=n_steps, profile=profile,
-                    interference_force=interference_force, probes=probes,
-                    integrator=integrator, theta=theta, block=block, adjoint=adjoint)
+    res = crossing(cm, vehicle, dt, n_steps=n_steps, profile=profile,
+                   interference_force=interference_force, probes=probes,
+                   integrator=integrator, theta=theta, block=block, adjoint=adjoint)
+    return dataclasses.replace(res, finite=res.finite & physically_valid(bridge, None))
 
 
 _crossing_jit = jax.jit(crossing, static_argnames=("n_steps", "integrator", "block", "adjoint"))
@@ -263,9 +265,11 @@ def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None 
     Returns:
         Response.
     """
+    number("", "dt", dt, low=0.0, allowed="0 < dt", unit="s")
+    number("", "theta", theta, low=0.0)
+    if t_end is not None:
+        number("", "t_end", t_end, low=0.0, allowed="0 < t_end", unit="s")
     dtf = concrete_float(dt)
-    if dtf is not None and not (math.isfinite(dtf) and dtf > 0):
-        raise ValueError(f"dt = {dt!r} is out of range; allowed: 0 < dt (s, finite)")
     if integrator not in ("wilson", "newmark"):
         raise ValueError(f"integrator = {integrator!r} is not known; allowed: 'wilson', 'newmark'")
     th = concrete_float(theta)
