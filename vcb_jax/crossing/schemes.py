@@ -14,11 +14,19 @@ gamma = 1/2, theta = 1. The kernels act elementwise, so the state may be any pyt
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-__all__ = ["Scheme", "wilson", "newmark", "scheme", "free_sdof"]
+__all__ = ["Scheme", "wilson", "newmark", "scheme", "free_sdof", "period_elongation", "largest_dt",
+           "check_dt", "PERIOD_TOLERANCE"]
+
+PERIOD_TOLERANCE = 0.01
+"""Largest period elongation accepted at the highest frequency of interest (1 %: Wilson-theta
+1.4 reaches it at dt/T = 0.037; the frequencies are then at most 1 % low, below the seed
+paper's FE-vs-test errors of 1-9 %, and the lower modes, with PE ~ (dt/T)^2, far less)."""
 
 
 @jax.tree_util.register_dataclass
@@ -115,3 +123,54 @@ def free_sdof(sch: Scheme, omega, zeta, u0, n_steps: int):
     state0 = (u0, jnp.zeros_like(u0), -k * u0)
     _, us = jax.lax.scan(step, state0, None, length=n_steps)
     return jnp.concatenate([u0[None], us])
+
+
+def period_elongation(integrator: str, dt_over_T: float, theta: float = 1.4) -> float:
+    """Period elongation T_numerical / T - 1 of an undamped mode of period T stepped at dt
+    (from the eigenvalues of the one-step amplification matrix; concrete floats, 0 < dt/T <= 0.25)."""
+    sch = scheme(integrator, 1.0, theta)
+    omega = 2 * np.pi * float(dt_over_T)
+    pc, _ = np.asarray(sch.predictor_rows)
+    adv = np.asarray(sch.advance_rows)
+    amp = adv[:, :3] + np.outer(adv[:, 3], pc / (float(sch.A0) + omega**2))
+    lam = np.linalg.eigvals(amp)
+    return float(omega / np.max(np.abs(np.angle(lam))) - 1.0)
+
+
+@functools.lru_cache(maxsize=32)
+def _largest_ratio(integrator: str, theta: float, tolerance: float) -> float:
+    lo, hi = 1e-6, 0.25  # PE grows monotonically with dt/T on this range
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if period_elongation(integrator, mid, theta) <= tolerance else (lo, mid)
+    return lo
+
+
+def largest_dt(f_hz: float, integrator: str = "wilson", theta: float = 1.4,
+               tolerance: float = PERIOD_TOLERANCE) -> float:
+    """Largest time step, s, whose period elongation at ``f_hz`` (Hz) is <= ``tolerance``."""
+    return _largest_ratio(integrator, float(theta), float(tolerance)) / float(f_hz)
+
+
+def check_dt(dt: float, f_max: float, *, integrator: str | None = "wilson", theta: float = 1.4,
+             tolerance: float = PERIOD_TOLERANCE) -> None:
+    """Refuse a sampling interval ``dt`` (s) that cannot give frequencies up to ``f_max`` (Hz).
+
+    Any record: the Nyquist frequency 1/(2 dt) must reach f_max. A simulated record (``integrator``
+    the scheme that stepped it; None for a measured record) must also resolve a mode at f_max:
+    period elongation <= ``tolerance`` (``largest_dt``). ValueError states the dt that would do.
+    """
+    dt, f_max = float(dt), float(f_max)
+    if 0.5 / dt < f_max:
+        raise ValueError(f"dt = {dt:g} s has a Nyquist frequency 1/(2 dt) = {0.5 / dt:g} Hz below "
+                         f"f_max = {f_max:g} Hz; allowed: dt <= {0.5 / f_max:.4g} s (or lower f_max)")
+    if integrator is None:
+        return
+    limit = largest_dt(f_max, integrator, theta, tolerance)
+    if dt > limit:
+        pe = 100 * period_elongation(integrator, min(dt * f_max, 0.25), theta)
+        by = f"{pe:.3g} %" if dt * f_max <= 0.25 else f"more than {pe:.3g} %"
+        raise ValueError(f"dt = {dt:g} s under-resolves a mode at f_max = {f_max:g} Hz: {integrator} "
+                         f"lengthens its period by {by} (> {100 * tolerance:g} %); allowed: "
+                         f"dt <= {limit:.4g} s (docs/theory.md recommends dt <= 0.02 / f_max = "
+                         f"{0.02 / f_max:.4g} s)")

@@ -32,6 +32,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from vcb_jax.crossing.schemes import check_dt
+from vcb_jax.crossing.simulate import Response
 from vcb_jax.identification.contact import contact_acceleration, contact_displacement, contact_response
 from vcb_jax.identification.core import Identification, identify_core
 from vcb_jax.identification.pairing import Pairs, line_scores, pair_peaks, select_lines, unpaired_mask
@@ -121,8 +123,6 @@ def _samples(record, signal, probe, dt, t) -> _Samples:
     """The validated samples of ``record`` (see ``identify`` for the arguments): a
     ``Response``'s history picked by ``signal`` and ``probe`` (dt from its first step), or a
     1-D array (dt from ``t`` or ``dt``); at least 16 samples, all finite."""
-    from vcb_jax.crossing.simulate import Response
-
     if isinstance(record, Response):
         tt = np.asarray(record.t)
         dtf = float(tt[1] - tt[0])
@@ -166,14 +166,10 @@ def _vehicle_of(vehicle, speed, signal) -> _Vehicle:
     return _Vehicle(speed=v, mass=m, stiffness=k, damping=c)
 
 
-def _below_nyquist(st: Settings, dt: float) -> Settings:
-    """``st`` with f_max lowered to the Nyquist frequency 0.5 / dt (Hz, dt in s) if above it."""
-    fnyq = 0.5 / dt
-    if st.f_max > fnyq:
-        st = st.replace(f_max=fnyq)
-        if st.f_min >= st.f_max:
-            raise ValueError(f"f_min = {st.f_min:g} Hz is above the Nyquist frequency {fnyq:g} Hz")
-    return st
+def _check_sampling(st: Settings, dt: float, simulated: bool) -> None:
+    """ValueError unless dt (s) reaches f_max: Nyquist for any record, and the integrator's
+    period error for a simulated one (``crossing.schemes.check_dt``, Wilson-theta 1.4)."""
+    check_dt(dt, st.f_max, integrator="wilson" if simulated else None)
 
 
 def identify(record, bridge, vehicle=None, n_modes: int = 4, *, signal: str = "vehicle_acc",
@@ -202,7 +198,9 @@ def identify(record, bridge, vehicle=None, n_modes: int = 4, *, signal: str = "v
     Returns:
         Identification; ``.frequencies`` (n_modes,) Hz ascending, NaN where not found.
     Raises:
-        ValueError: bad signal name, non-uniform or non-finite record, missing speed, etc.
+        ValueError: bad signal name, non-uniform or non-finite record, missing speed, a dt
+            whose Nyquist frequency is below f_max, a ``Response`` whose step under-resolves
+            f_max (``crossing.schemes.check_dt``), etc.
     """
     if signal not in SIGNALS:
         raise ValueError(f"signal = {signal!r} is not known; allowed: {', '.join(SIGNALS)}")
@@ -212,7 +210,7 @@ def identify(record, bridge, vehicle=None, n_modes: int = 4, *, signal: str = "v
     spans = _spans_of(bridge)
     rec = _samples(record, signal, probe, dt, t)
     veh = _vehicle_of(vehicle, speed, signal)
-    st = _below_nyquist(st, rec.dt)
+    _check_sampling(st, rec.dt, simulated=isinstance(record, Response))
     used = crossed_spans(spans, veh.speed * rec.x.size * rec.dt)
     return identify_core(jnp.asarray(rec.x), veh.speed, veh.mass, veh.stiffness, veh.damping, dt=rec.dt,
                          spans=used, n_modes=int(n_modes), settings=st, source=_SOURCE_OF_SIGNAL[signal])

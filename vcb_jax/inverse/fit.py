@@ -63,6 +63,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from vcb_jax.crossing.schemes import check_dt
 from vcb_jax.identification import identify as idf
 from vcb_jax.inverse.identifiability import DEFAULT_CHANGES as DEFAULT_CHANGES
 from vcb_jax.inverse.identifiability import Identifiability, IdentifiabilityWarning, identifiability
@@ -137,6 +138,9 @@ def _identify(opts: FitOptions, bridge, vehicle, rec: _Record, log):
     """The identifiability report for the record's length (logged; warnings for what cannot
     be identified) and the frequencies identified from the record, Hz (NaN: not found)."""
     fhi = (idf.Settings() if opts.settings is None else opts.settings).f_max
+    check_dt(rec.dt, fhi, integrator=None)  # the record reaches f_max (Nyquist)
+    if opts.loss == "spectrum":  # the model steps dt / substeps and must resolve f_max
+        check_dt(rec.dt / opts.substeps, fhi, integrator="wilson")
     if rec.dt * fhi > 0.02 * opts.substeps and opts.loss == "spectrum":
         log(f"warning: dt = {rec.dt:g} s is coarse for modes up to {fhi:g} Hz (dt/T_mode = "
             f"{rec.dt * fhi / opts.substeps:.3f} > 0.02); consider substeps")

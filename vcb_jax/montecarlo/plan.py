@@ -16,6 +16,7 @@ import jax
 import numpy as np
 
 from vcb_jax import batch
+from vcb_jax.crossing.schemes import check_dt
 from vcb_jax.crossing.simulate import exit_time, n_steps_for
 from vcb_jax.fe.assembly import mesh as fe_mesh
 from vcb_jax.fe.modal import check_prestress
@@ -73,7 +74,7 @@ class MCPlan:
     basis_modes: int | None         # modes kept by the crossing (None: every mode)
     correction: bool                # static correction of the truncated basis
     signal: str                     # record identified (``SIGNALS``)
-    settings: idf.Settings          # identification settings (f_max <= Nyquist 0.5/dt)
+    settings: idf.Settings          # identification settings (f_max resolved by dt: check_dt)
     dt: float                       # time step, s
     t_end: float                    # record length: exit time of the vehicle, s
     n_steps: int                    # samples per record (t = 0 included)
@@ -262,8 +263,7 @@ def prepare(scenario, *, n_samples, grade, coefficients, speed, interference_dbw
     if not isinstance(st_id, idf.Settings):
         raise ValueError(f"settings must be an identify.Settings, got {type(st_id).__name__}")
     dt = check_finite("dt", sc.dt, "s", low=0.0)
-    if st_id.f_max > 0.5 / dt:
-        st_id = st_id.replace(f_max=0.5 / dt)
+    check_dt(dt, st_id.f_max, integrator="wilson")
     t_end, n_t, length, spans = _record(sc, vehicle, dt)
     devs = tuple(batch.make_mesh(devices).devices.flat)
     n_chunks, chunk = _chunks(n, batch_size, len(devs))
