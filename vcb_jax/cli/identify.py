@@ -99,8 +99,7 @@ def _check_positive(name, value):
 
 def _ident_json(ident):
     pk, pr = ident.peaks, ident.pairs
-    v = np.asarray(pk.valid)
-    pv = np.asarray(pr.valid)
+    v, pv = np.asarray(pk.valid), np.asarray(pr.valid)
     return {
         "frequencies_hz": [None if not np.isfinite(f) else float(f) for f in np.asarray(ident.frequencies)],
         "paired": bool(ident.paired),
@@ -145,9 +144,6 @@ def run(args) -> int:
         return run_simulated(args, out)
 
 
-# ---------------------------------------------------------------------------------------
-
-
 def _vehicle(args, base):
     from vcb_jax.model import Vehicle
 
@@ -173,6 +169,7 @@ def run_simulated(args, out) -> int:
     (options, crossing, disturbances, identification, report) that the library does not have yet."""
     import jax
 
+    from vcb_jax.crossing.schemes import check_dt
     from vcb_jax.crossing.simulate import exit_time, n_steps_for, simulate
     from vcb_jax.fe.modal import mode_shapes, natural_frequencies
     from vcb_jax.identification import identify as idf
@@ -205,6 +202,7 @@ def run_simulated(args, out) -> int:
     basis = args.basis_modes if args.basis_modes is not None else sim_cfg.get("n_modes")
     integrator = sim_cfg.get("integrator", "wilson")
     theta = float(sim_cfg.get("theta", 1.4))
+    check_dt(dt, settings.f_max, integrator=integrator, theta=theta)  # before the crossing
     probes = tuple(float(p) for p in scenario.probes)
     if not probes:
         probes = (bridge.length / 2,)
@@ -354,7 +352,7 @@ def run_simulated(args, out) -> int:
           + (f", figures {timings['figures_s']:.1f} s" if "figures_s" in timings else "")
           + f", total {timings['total_s']:.1f} s")
     print(f"wrote {', '.join(str(f) for f in files)}")
-    return 0
+    return _none_found(rows, rec)
 
 
 def _print_table(scenario, rows, table1, fe, speed, vehicle):
@@ -379,18 +377,12 @@ def _print_table(scenario, rows, table1, fe, speed, vehicle):
                   f"{p['fe_free_hz']:>7.2f} {p['fe_forced_bridge_hz']:>6.2f} {p['fe_forced_vehicle_hz']:>7.2f} "
                   f"{100 * p['fe_free_error_vs_test']:>5.2f}% {100 * p['fe_forced_vehicle_error_vs_test']:>5.2f}%")
     print("blind identification vs our FE free vibration (Hz, error):")
-    def _percent(frac):
-        return None if frac is None else 100 * frac
-
     print(f"{'order':>5} {'FE free':>8} | {'bridge':>7} {'err':>7} | {'vehicle':>7} {'err':>7} | "
           f"{'contact':>7} {'err':>7}")
     for r in rows:
         print(f"{r['order']:>5} {r['fe_free_hz']:>8.4f} | "
-              + " | ".join(f"{_fmt(r[s + '_hz'])} {_fmt_pct(_percent(r[s + '_error_vs_fe_free']))}"
+              + " | ".join(f"{_fmt(r[s + '_hz'])} {_fmt_pct(_pct(r[s + '_hz'], r['fe_free_hz']))}"
                            for s in ("bridge_acc", "vehicle_acc", "contact_acc")))
-
-
-# ---------------------------------------------------------------------------------------
 
 
 def _parse_spans(text):
@@ -401,6 +393,15 @@ def _parse_spans(text):
     if not spans or not all(math.isfinite(s) and s > 0 for s in spans):
         raise UsageError(f"--spans {text!r}: span lengths must be > 0 m")
     return spans
+
+
+def _none_found(rows, rec) -> int:
+    """Exit status of a measured identification: 1 (said on stderr) when no frequency was found."""
+    if any(v is not None for r in rows for k, v in r.items() if k.endswith("_hz")):
+        return 0
+    print(f"vcb identify: no bridge frequency identified from the record ({len(rec.notes)} warning(s))",
+          file=sys.stderr)
+    return 1
 
 
 def run_measured(args, out) -> int:
@@ -436,13 +437,12 @@ def run_measured(args, out) -> int:
     if not (math.isfinite(args.max_gap) and args.max_gap > 0):
         raise UsageError(f"--max-gap = {args.max_gap!r} is out of range; allowed: > 0 s")
     _progress(f"reading {args.measured}")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", MeasuredDataWarning)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeasuredDataWarning)  # printed below, one line each
         rec = read_csv(args.measured, time_col=args.time_col, acc_col=args.acc_col, units=args.units,
                        max_gap=args.max_gap)
-    for w in caught:
-        if issubclass(w.category, MeasuredDataWarning):
-            print(f"vcb identify: warning: {w.message}", file=sys.stderr)
+    for note in rec.notes:
+        print(f"vcb identify: warning: {note}", file=sys.stderr)
     nm = args.n_modes
     sigs = ("vehicle_acc", "contact_acc") if vehicle is not None else ("vehicle_acc",)
     _progress(f"identifying from {rec.acc.size} samples at dt = {rec.dt:.6g} s"
@@ -489,7 +489,7 @@ def run_measured(args, out) -> int:
     result["files"] = [f.name for f in files]
     if args.json:
         print(json.dumps(result, indent=2, default=str))
-        return 0
+        return _none_found(rows, rec)
     print(f"measured record {rec.source}: {rec.acc.size} samples, dt = {rec.dt:.6g} s, "
           f"{rec.t[-1] - rec.t[0]:.2f} s; spans {', '.join(f'{s:g}' for s in spans)} m; {args.speed:g} m/s")
     print(f"{'order':>5} {'vehicle':>8}" + (f" {'contact':>8}" if vehicle is not None else ""))
@@ -497,4 +497,4 @@ def run_measured(args, out) -> int:
         print(f"{r['order']:>5} {_fmt(r['vehicle_acc_hz'], '8.4f')}"
               + (f" {_fmt(r['contact_acc_hz'], '8.4f')}" if vehicle is not None else ""))
     print(f"wrote {', '.join(str(f) for f in files)}")
-    return 0
+    return _none_found(rows, rec)

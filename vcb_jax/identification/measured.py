@@ -13,7 +13,9 @@ cleaning, in this order (each step that changes the data adds a note, issued as 
    (cut the record there, or raise ``max_gap``);
 5. non-uniform time stamps (steps that differ from the median by more than ``uniform_tol``)
    are resampled by linear interpolation onto a uniform grid at the median step;
-6. "g" is converted with g = 9.81 m/s^2, and the mean is removed (a constant gravity offset
+6. plausibility (``ImplausibleRecordWarning``, in the notes too): a sampling interval that
+   looks like ms, a constant signal, outliers, a gravity offset of the other unit;
+7. "g" is converted with g = 9.81 m/s^2, and the mean is removed (a constant gravity offset
    and any sensor bias; the spectrum is detrended anyway, the note reports the offset).
 
 Errors are ``ValueError`` with a one-line message naming the file, line or column.
@@ -30,7 +32,7 @@ import numpy as np
 
 from vcb_jax.crossing.simulate import GRAVITY
 
-__all__ = ["Record", "MeasuredDataWarning", "read_csv", "clean", "resample", "UNITS"]
+__all__ = ["Record", "MeasuredDataWarning", "ImplausibleRecordWarning", "read_csv", "clean", "resample", "UNITS"]
 
 UNITS = ("m/s2", "g")
 _NAN_TOKENS = {"", "nan", "na", "n/a", "null", "none", "-"}
@@ -38,6 +40,48 @@ _NAN_TOKENS = {"", "nan", "na", "n/a", "null", "none", "-"}
 
 class MeasuredDataWarning(UserWarning):
     """A measured record was altered (resampled, interpolated, trimmed, offset removed)."""
+
+
+class ImplausibleRecordWarning(MeasuredDataWarning):
+    """A measured record looks wrong for a vehicle's body acceleration: a sampling interval
+    that looks like milliseconds, a zero or constant signal, outliers, a gravity offset that
+    says the units are g (or m/s^2 read as g)."""
+
+
+MS_LIKE_DT = 0.5
+"""A sampling interval >= this, s, looks like time stamps in ms (vehicle records: 100-1000 Hz)."""
+OUTLIER_SIGMAS = 20.0
+"""Samples further than this many robust standard deviations (1.4826 MAD) from the median are
+outliers (a Gaussian record has none beyond 6; the presets' simulated crossings, smooth or
+rough, stay within 8)."""
+
+
+def _plausibility(notes, source, dt, acc, units):
+    """Warn (``ImplausibleRecordWarning``, kept in ``notes``) about a record in ``units`` that
+    looks wrong: ms time stamps, constant signal, outliers, a gravity offset of the other unit."""
+    def warn(msg):
+        notes.append(msg)
+        warnings.warn(msg, ImplausibleRecordWarning, stacklevel=4)
+
+    if dt >= MS_LIKE_DT:
+        warn(f"{source}: sampling interval {dt:g} s looks like milliseconds (vehicle records are "
+             "sampled at 100-1000 Hz); give the time column in s")
+    med = float(np.median(acc))
+    dev = np.abs(acc - med)
+    scale = 1.4826 * float(np.median(dev))
+    if float(np.max(dev)) <= 1e-12 * max(1.0, abs(med)):
+        warn(f"{source}: the acceleration is constant ({med:g} {units}): no vibration to identify")
+    elif np.any(dev > OUTLIER_SIGMAS * scale):
+        n, worst = int(np.sum(dev > OUTLIER_SIGMAS * scale)), float(acc[np.argmax(dev)])
+        warn(f"{source}: {n} outlier sample(s) beyond {OUTLIER_SIGMAS:g} robust standard deviations "
+             f"of the median (worst {worst:.4g} {units}); remove them before identifying")
+    mean = float(np.mean(acc[dev <= OUTLIER_SIGMAS * scale])) if scale > 0 else med
+    if units == "m/s2" and 0.8 <= abs(mean) <= 1.2:
+        warn(f"{source}: a constant offset of {mean:.4g} m/s^2 is gravity in g: is the record in g? "
+             "(give units = g)")
+    if units == "g" and 0.8 * GRAVITY <= abs(mean) <= 1.2 * GRAVITY:
+        warn(f"{source}: a constant offset of {mean:.4g} g is gravity in m/s^2: is the record in "
+             "m/s^2? (give units = m/s2)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,11 +158,15 @@ def read_csv(path, *, time_col=None, acc_col=None, units: str = "m/s2", max_gap:
             longer than ``max_gap``.
     """
     path = Path(path)
-    if not path.exists():
-        raise ValueError(f"{path}: no such file")
+    if not path.is_file():
+        raise ValueError(f"{path}: {'a folder, not a file' if path.is_dir() else 'no such file'}")
     if units not in UNITS:
         raise ValueError(f"units = {units!r} is not known; allowed: {', '.join(UNITS)}")
-    lines = [(i + 1, ln.rstrip("\r\n")) for i, ln in enumerate(path.read_text(errors="replace").splitlines())]
+    try:
+        text = path.read_text(errors="replace")
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    lines = [(i + 1, ln.rstrip("\r\n")) for i, ln in enumerate(text.splitlines())]
     lines = [(i, ln) for i, ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise ValueError(f"{path}: the file is empty")
@@ -261,11 +309,17 @@ def clean(t, acc, *, units: str = "m/s2", max_gap: float = 0.05, gap_factor: flo
     else:
         tu, au = t_good, a_good
         tu = t[0] + dt0 * np.arange(t.size)
-    if units == "g":
-        au = au * GRAVITY
-    offset = float(np.mean(au))
+    with np.errstate(over="ignore", invalid="ignore"):
+        raw, au = au, au * GRAVITY if units == "g" else au
+        offset = float(np.mean(au))
+    if not (np.all(np.isfinite(au)) and math.isfinite(offset)):
+        raise ValueError(f"{source}: acceleration values too large to process (up to "
+                         f"{float(np.max(np.abs(raw))):.3g} {units}); is this an acceleration record?")
+    with np.errstate(over="ignore", invalid="ignore"):
+        _plausibility(notes, source, dt0, raw, units)
     au = au - offset
     if abs(offset) > 0.5 * GRAVITY:
+        what = "gravity" if abs(offset) < 1.5 * GRAVITY else "not gravity: check the units and outliers"
         _note(notes, f"{source}: removed a constant offset of {offset:.4g} m/s^2 "
-                     f"({offset / GRAVITY:.3f} g, gravity)")
+                     f"({offset / GRAVITY:.4g} g, {what})")
     return Record(t=tu, acc=au, dt=dt0, offset=offset, notes=tuple(notes), source=source)
