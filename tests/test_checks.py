@@ -76,6 +76,10 @@ def test_simulate_refuses_wrong_argument_types():
         vcb.simulate(YANG.bridge, YANG.vehicle, 1e-3, t_end="long")
     with pytest.raises(ValueError, match=r"^t_end = inf is out of range"):
         vcb.simulate(YANG.bridge, YANG.vehicle, 1e-3, t_end=float("inf"))
+    with pytest.raises(ValueError, match=r"^probes = \[12\.5, 'x'\] contains 'x', not a number"):
+        vcb.simulate(YANG.bridge, YANG.vehicle, 1e-3, probes=[12.5, "x"])
+    with pytest.raises(ValueError, match=r"^n_modes = True is out of range"):
+        vcb.simulate(YANG.bridge, YANG.vehicle, 1e-3, n_modes=True)
 
 
 def test_number_message_format():

@@ -119,9 +119,10 @@ def string(where, field, value, allowed=None) -> str:
 
 
 def real_sequence(where, field, value, *, min_len=1, max_len=None, low=None, low_inclusive=False,
-                  unit="") -> tuple:
-    """Check a list/tuple/1-D array of real numbers (each checked by ``number``); returns a tuple
-    of floats. A bare number or a string is refused."""
+                  unit="", values=True) -> tuple:
+    """Check a list/tuple/1-D array of real numbers (each checked by ``number``; ``values=False``:
+    their types only, the caller checks the values); returns a tuple of floats. A bare number
+    or a string is refused."""
     name = _name(where, field)
     size = f"{min_len}" if max_len == min_len else f">= {min_len}" if max_len is None else f"{min_len}..{max_len}"
     each = "" if low is None else f", each {'>=' if low_inclusive else '>'} {low:g}"
@@ -135,5 +136,9 @@ def real_sequence(where, field, value, *, min_len=1, max_len=None, low=None, low
     for v in value:
         if is_traced(v) or isinstance(v, _REFUSED) or not isinstance(v, (numbers.Real, np.integer, np.floating)):
             raise ValueError(f"{name} = {value!r} contains {v!r}, not a number; allowed: {allowed}")
-        number(where, field, v, low=low, low_inclusive=low_inclusive, allowed=allowed, unit=unit)
-    return tuple(float(v) for v in value)
+        if values:
+            number(where, field, v, low=low, low_inclusive=low_inclusive, allowed=allowed, unit=unit)
+    try:
+        return tuple(float(v) for v in value)
+    except OverflowError:  # an int beyond the float range
+        raise ValueError(f"{name} = {value!r} is out of range; allowed: {allowed}") from None

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vcb_jax.checks import number
+from vcb_jax.checks import number, real_sequence
 from vcb_jax.crossing.adjoint import scan_adjoint, scan_autodiff
 from vcb_jax.crossing.contact import ContactModel, contact_model, contact_shapes, probe_shapes, profile_at
 from vcb_jax.crossing.kernel import GRAVITY, KernelParams, Layout, SchemeRows, default_block
@@ -295,7 +295,9 @@ def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None 
         raise ValueError(f"t_end = {tef} s with dt = {dtf} s gives {n_t} samples; allowed: >= 3")
     if v0 is not None and a0 is not None and v0 + a0 * tef <= 0:
         raise ValueError(f"Vehicle.acceleration = {a0} m/s^2 stops the vehicle before t_end = {tef} s")
-    probes_arr = np.atleast_1d(np.asarray(probes, dtype=float)) if len(np.atleast_1d(probes)) else np.zeros(0)
+    probes_arr = probes if isinstance(probes, (list, tuple)) else np.atleast_1d(probes)
+    probes_arr = np.asarray(real_sequence("", "probes", probes_arr, min_len=0, values=False)
+                            if len(probes_arr) else (), float)
     _require_finite("probes", probes_arr)
     bad = probes_arr[(probes_arr < 0) | (probes_arr > length)]
     if bad.size:
@@ -318,10 +320,11 @@ def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None 
             _require_finite("interference_force", f)
         if np.shape(f) != (n_t,):
             raise ValueError(f"interference_force has shape {np.shape(f)}; allowed: ({n_t},), one value per sample")
-    if block is not None and not (isinstance(block, (int, np.integer)) and block >= 1):
+    if block is not None and (isinstance(block, bool) or not (isinstance(block, (int, np.integer)) and block >= 1)):
         raise ValueError(f"block = {block!r} is out of range; allowed: None or an integer >= 1")
     n_free = mesh(bridge).n_free
-    if n_modes is not None and not (isinstance(n_modes, (int, np.integer)) and 1 <= n_modes <= n_free):
+    if n_modes is not None and (isinstance(n_modes, bool)
+                                or not (isinstance(n_modes, (int, np.integer)) and 1 <= n_modes <= n_free)):
         raise ValueError(f"n_modes = {n_modes!r} is out of range; allowed: None (all) or integer 1..{n_free}")
     for leaf in jax.tree_util.tree_leaves((bridge, vehicle)):
         if concrete_float(leaf) is not None and not math.isfinite(concrete_float(leaf)):
