@@ -50,7 +50,8 @@ class Response:
     vehicle_disp/vel/acc: body motion from static equilibrium, m, m/s, m/s^2;
     contact_force: force of the wheel on the deck (up +; -mv g at rest), N;
     bridge_disp/vel/acc: (n_t, n_probes) at the probes, m, m/s, m/s^2;
-    probes: (n_probes,) m; finite: False if the solution blew up (NaN/inf).
+    probes: (n_probes,) m; finite: False if the solution blew up (NaN/inf) or a parameter that
+    reached the kernel traced is physically invalid (``model.physically_valid``).
     """
 
     t: jax.Array
