@@ -73,6 +73,7 @@ def test_main_job_json_has_every_number_and_its_parameters(main_job):
     (["--measured", "x.csv", "--speed", "10", "--spans", "55,abc"], "spans"),
     (["--measured", "x.csv", "--speed", "10", "--vehicle-mass", "1000"], "stiffness"),
     (["--spans", "55,85"], "--measured"),
+    (["--snr-db", "40", "--noise-reference", "dBW"], "--noise-reference / [noise] reference = 'dBW'"),
 ])
 def test_bad_input_exits_2_with_one_line(argv, message, tmp_path, capsys):
     rc = cli.main(["identify", "--out", str(tmp_path), *argv])
@@ -146,3 +147,24 @@ def test_measured_long_gap_is_an_error(record, tmp_path, capsys):
     rc = cli.main(["identify", "--measured", str(csv), "--speed", "10", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and "gap of 0.4" in err[-1] and "max_gap" in err[-1]
+
+
+def test_noise_reference_from_the_config_and_the_command_line(tmp_path, capsys):
+    # docs/theory.md §6: the [noise] table sets the SNR and its reference, the flags override
+    # it, and a record of the SNR states which reference it used
+    from vcb_jax.cli import config
+
+    scenario, cfg = config.from_dict({"preset": "yang2004", "noise": {"snr_db": 40.0, "reference": "0dBW"}})
+    assert config.noise_options(None, None, cfg) == (40.0, "0dBW")
+    assert config.noise_options(30.0, "measured", cfg) == (30.0, "measured")
+    assert config.noise_options(None, None, {"simulation": {}}) == (None, "measured")
+    with pytest.raises(ValueError, match=r"\[noise\] reference = 'W'"):
+        config.from_dict({"preset": "yang2004", "noise": {"reference": "W"}})
+    with pytest.raises(ValueError, match="unknown key.*snr .*valid keys: snr_db, reference"):
+        config.from_dict({"preset": "yang2004", "noise": {"snr": 3}})
+    toml = tmp_path / "s.toml"
+    toml.write_text('preset = "yang2004"\n[noise]\nsnr_db = 40.0\nreference = "0dBW"\n')
+    rc = cli.main(["identify", "--config", str(toml), "--no-figures", "--out", str(tmp_path / "o")])
+    assert rc == 0, capsys.readouterr().err
+    params = json.loads((tmp_path / "o" / "identify.json").read_text())["parameters"]
+    assert (params["snr_db"], params["noise_reference"]) == (40.0, "0dBW")

@@ -93,3 +93,30 @@ def test_errors():
         add_signal_noise(key, np.ones(4), float("inf"))
     with pytest.raises(ValueError, match="snr_db has shape"):
         add_signal_noise(key, np.ones((2, 4)), np.array([1.0, 2.0, 3.0]))
+
+
+@pytest.mark.parametrize("snr", [40.0, 70.0])
+def test_signal_noise_0dbw_reference(snr):
+    # Reference: docs/theory.md §6 (MATLAB awgn(x, snr) without 'measured'): noise power
+    # 1 / 10^(SNR/10), sigma = 10^(-SNR/20) in the record's unit, whatever the record. The
+    # sample standard deviation of 2 x 20000 samples has relative standard error
+    # 1/sqrt(2 n) = 0.35 %, so 2 % is ~6 standard errors. Two traces 1000x apart in power
+    # get the same sigma (the measured reference would give them sigmas 1000x apart).
+    t = np.arange(20000) * 1e-3
+    s = np.stack([1e-3 * np.sin(2 * np.pi * 3.0 * t), 1.0 * np.sin(2 * np.pi * 3.0 * t)])
+    e = np.asarray(add_signal_noise(jax.random.PRNGKey(5), s, snr, reference="0dBW")) - s
+    np.testing.assert_allclose(np.std(e, axis=-1), 10 ** (-snr / 20), rtol=0.02)
+    np.testing.assert_allclose(noise_power(s, snr, "0dBW"), [10 ** (-snr / 10)] * 2, rtol=1e-14)
+    # the default stays the measured reference (existing numbers unchanged): identical draws
+    np.testing.assert_array_equal(add_signal_noise(jax.random.PRNGKey(5), s, snr),
+                                  add_signal_noise(jax.random.PRNGKey(5), s, snr, reference="measured"))
+    # a zero record gets noise under 0 dBW (the reference does not depend on it)
+    z = np.asarray(add_signal_noise(jax.random.PRNGKey(6), np.zeros((1, 20000)), snr, reference="0dBW"))
+    assert np.std(z) == pytest.approx(10 ** (-snr / 20), rel=0.03)
+
+
+def test_noise_reference_errors():
+    with pytest.raises(ValueError, match=r"reference = 'dBW' is not known; allowed: 'measured', '0dBW'"):
+        add_signal_noise(jax.random.PRNGKey(0), np.ones(4), 10.0, reference="dBW")
+    with pytest.raises(ValueError, match="reference = None"):
+        noise_power(np.ones(4), 10.0, None)

@@ -47,7 +47,8 @@ def register(sub):
     s.add_argument("--interference-dbw", type=float, default=None,
                    help="white interference force on the body, dBW (e.g. 20-50)")
     s.add_argument("--snr-db", type=float, default=None, help="white noise added to the recorded "
-                   "accelerations at this SNR, dB")
+                   "accelerations at this SNR, dB (default: the config's [noise] snr_db)")
+    s.add_argument("--noise-reference", default=None, help="SNR relative to: measured (default) or 0dBW (paper)")
     s.add_argument("--speed", type=float, default=None, help="vehicle speed, m/s")
     s.add_argument("--vehicle-mass", type=float, default=None, help="body mass, kg")
     s.add_argument("--vehicle-stiffness", type=float, default=None, help="suspension stiffness, N/m")
@@ -99,8 +100,7 @@ def _check_positive(name, value):
 
 def _ident_json(ident):
     pk, pr = ident.peaks, ident.pairs
-    v = np.asarray(pk.valid)
-    pv = np.asarray(pr.valid)
+    v, pv = np.asarray(pk.valid), np.asarray(pr.valid)
     return {
         "frequencies_hz": [None if not np.isfinite(f) else float(f) for f in np.asarray(ident.frequencies)],
         "paired": bool(ident.paired),
@@ -124,9 +124,8 @@ def _fmt(v, spec="7.4f"):
 
 
 def _pct(a, b):
-    if a is None or b is None or not (np.isfinite(a) and np.isfinite(b)) or b == 0:
-        return None
-    return 100.0 * (a / b - 1.0)
+    bad = a is None or b is None or not (np.isfinite(a) and np.isfinite(b)) or b == 0
+    return None if bad else 100.0 * (a / b - 1.0)
 
 
 def _fmt_pct(p, width=7):
@@ -173,6 +172,7 @@ def run_simulated(args, out) -> int:
     (options, crossing, disturbances, identification, report) that the library does not have yet."""
     import jax
 
+    from vcb_jax.cli.config import noise_options
     from vcb_jax.crossing.simulate import exit_time, n_steps_for, simulate
     from vcb_jax.fe.modal import mode_shapes, natural_frequencies
     from vcb_jax.identification import identify as idf
@@ -187,6 +187,7 @@ def run_simulated(args, out) -> int:
     vehicle = _vehicle(args, scenario.vehicle)
     settings = _settings(args)
     sim_cfg, rough_cfg = dict(cfg.get("simulation", {})), dict(cfg.get("roughness", {}))
+    snr_db, noise_reference = noise_options(args.snr_db, args.noise_reference, cfg)
     dt = float(scenario.dt)
     speed = float(vehicle.speed)
     _check_positive("--length", args.length)
@@ -251,12 +252,11 @@ def run_simulated(args, out) -> int:
         raise ValueError("the simulation blew up (non-finite response); reduce dt")
     va = np.asarray(res.vehicle_acc)
     ba = np.asarray(res.bridge_acc)[:, 0]
-    if args.snr_db is not None:
+    if snr_db is not None:
         from vcb_jax.roads.noise import add_signal_noise
-
         k = keys()
-        va = np.asarray(add_signal_noise(k[2], va, args.snr_db))
-        ba = np.asarray(add_signal_noise(k[3], ba, args.snr_db))
+        va = np.asarray(add_signal_noise(k[2], va, snr_db, reference=noise_reference))
+        ba = np.asarray(add_signal_noise(k[3], ba, snr_db, reference=noise_reference))
 
     _progress("identifying from the vehicle, the contact point and the bridge")
     t0 = time.perf_counter()
@@ -333,8 +333,8 @@ def run_simulated(args, out) -> int:
                     "frequency_hz": float(vehicle.frequency)},
         "dt_s": dt, "t_end_s": float(t_end), "n_steps": n_t, "probes_m": list(probes),
         "basis_modes": "all" if basis is None else int(basis), "integrator": integrator, "theta": theta,
-        "roughness": rough_info, "interference_dbw": args.interference_dbw, "snr_db": args.snr_db,
-        "seed": int(args.seed),
+        "roughness": rough_info, "interference_dbw": args.interference_dbw, "snr_db": snr_db,
+        "noise_reference": None if snr_db is None else noise_reference, "seed": int(args.seed),
         "identification": dataclasses.asdict(settings) | {"n_modes": nm},
     }
     result = {
@@ -416,7 +416,7 @@ def run_measured(args, out) -> int:
     if args.speed is None:
         raise UsageError("--measured needs --speed (m/s)")
     _check_positive("--speed", args.speed)
-    for flag in ("grade", "interference_dbw", "snr_db", "length", "t_end", "basis_modes"):
+    for flag in ("grade", "interference_dbw", "snr_db", "noise_reference", "length", "t_end", "basis_modes"):
         if getattr(args, flag) is not None:
             raise UsageError(f"--{flag.replace('_', '-')} applies to simulated crossings, not --measured")
     if args.spans is not None:

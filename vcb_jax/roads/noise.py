@@ -7,7 +7,11 @@ Two kinds, as in the seed paper (Wu et al., Appl. Sci. 2023, 13, 12534):
   1 ohm load): 20, 30, 40, 50 dBW give 10, 31.6, 100, 316.2 N. Pass it to
   ``vcb.simulate(..., interference_force=...)`` with one value per sample.
 * interference signal: additive white Gaussian noise on a recorded signal at a given SNR dB,
-  noise power = mean(signal^2) / 10^(SNR/10) (MATLAB ``awgn(x, snr, 'measured')``).
+  with one of two references (``NOISE_REFERENCES``):
+  ``"measured"``: noise power = mean(signal^2) / 10^(SNR/10), the signal's own power
+  (MATLAB ``awgn(x, snr, 'measured')``; the API's default);
+  ``"0dBW"``: noise power = 1 / 10^(SNR/10), i.e. sigma = 10^(-SNR/20) in the signal's unit
+  (MATLAB ``awgn(x, snr)`` without 'measured'; the seed paper's Fig. 27 fits this one).
 
 Both are pure functions of a JAX PRNG key (vmap over keys for independent draws), float64.
 """
@@ -20,7 +24,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["interference_force", "interference_sigma", "add_signal_noise", "noise_power"]
+__all__ = ["interference_force", "interference_sigma", "add_signal_noise", "noise_power",
+           "NOISE_REFERENCES", "check_noise_reference"]
+
+NOISE_REFERENCES = ("measured", "0dBW")
+"""What an SNR is relative to: the record's measured power, or 1 (unit of the record)^2."""
 
 
 def _check_x64():
@@ -81,45 +89,61 @@ def interference_force(key, power_dbw, n_steps):
     return _force(key, jnp.asarray(power_dbw, jnp.float64), n_steps=int(n_steps))
 
 
-def noise_power(signal, snr_db):
-    """Power of the noise that gives ``snr_db``: mean(signal^2, last axis) / 10^(SNR/10).
+def check_noise_reference(reference) -> str:
+    """``reference`` if it is one of ``NOISE_REFERENCES``; ValueError naming it otherwise."""
+    if not isinstance(reference, str) or reference not in NOISE_REFERENCES:
+        raise ValueError(f"reference = {reference!r} is not known; allowed: "
+                         + ", ".join(repr(r) for r in NOISE_REFERENCES))
+    return reference
+
+
+def noise_power(signal, snr_db, reference="measured"):
+    """Power of the noise that gives ``snr_db`` (docs/theory.md §6).
 
     Args:
         signal: (..., n) signal, any unit u.
         snr_db: signal-to-noise ratio, dB, scalar or broadcastable to signal.shape[:-1].
+        reference: ``"measured"``: mean(signal^2, last axis) / 10^(SNR/10);
+            ``"0dBW"``: 1 u^2 / 10^(SNR/10), whatever the signal.
     Returns:
         (...,) noise power (variance), u^2.
     """
+    check_noise_reference(reference)
     s = jnp.asarray(signal, jnp.float64)
-    return jnp.mean(s**2, axis=-1) / 10.0 ** (jnp.asarray(snr_db, jnp.float64) / 10.0)
+    ref = jnp.mean(s**2, axis=-1) if reference == "measured" else jnp.ones(s.shape[:-1], jnp.float64)
+    return ref / 10.0 ** (jnp.asarray(snr_db, jnp.float64) / 10.0)
 
 
-@jax.jit
-def _add_noise(key, signal, snr_db):
-    p_noise = noise_power(signal, snr_db)
+@functools.partial(jax.jit, static_argnames=("reference",))
+def _add_noise(key, signal, snr_db, reference):
+    p_noise = noise_power(signal, snr_db, reference)
     return signal + jnp.sqrt(p_noise)[..., None] * jax.random.normal(key, signal.shape,
                                                                      dtype=jnp.float64)
 
 
-def add_signal_noise(key, signal, snr_db):
+def add_signal_noise(key, signal, snr_db, reference="measured"):
     """Add white Gaussian noise to a recorded signal at a given SNR (docs/theory.md §6).
 
-    The noise power of each trace (the last axis) is mean(signal^2) / 10^(SNR/10), the
-    signal power being measured on that trace, as in ``awgn(x, snr, 'measured')``. An
-    all-zero trace stays zero.
+    ``reference="measured"`` (default): the noise power of each trace (the last axis) is
+    mean(signal^2) / 10^(SNR/10), the signal power being measured on that trace, as in
+    ``awgn(x, snr, 'measured')``; an all-zero trace stays zero. ``reference="0dBW"``: the
+    noise power is 1 / 10^(SNR/10) in the signal's unit squared (sigma = 10^(-SNR/20)), as in
+    ``awgn(x, snr)``, the seed paper's convention.
 
     Args:
         key: JAX PRNG key (raw uint32 or typed; may be traced, e.g. under vmap).
         signal: (..., n) recorded signal (e.g. body acceleration, m/s^2), n >= 1, finite.
         snr_db: signal-to-noise ratio, dB (finite), scalar or broadcastable to
             signal.shape[:-1] (one SNR per trace).
+        reference: ``"measured"`` or ``"0dBW"`` (``NOISE_REFERENCES``).
     Returns:
         float64 array of the shape of ``signal``: signal + noise, in the signal's unit.
     Raises:
-        ValueError: a 0-d or empty signal, non-finite concrete signal or SNR, or an SNR
-            shape that does not broadcast against signal.shape[:-1].
+        ValueError: a 0-d or empty signal, non-finite concrete signal or SNR, an SNR
+            shape that does not broadcast against signal.shape[:-1], or an unknown reference.
     """
     _check_x64()
+    check_noise_reference(reference)
     shape = np.shape(signal)
     if len(shape) < 1 or shape[-1] < 1:
         raise ValueError(f"signal has shape {shape}; allowed: (..., n) with n >= 1 samples on "
@@ -137,4 +161,4 @@ def add_signal_noise(key, signal, snr_db):
     if not ok:
         raise ValueError(f"snr_db has shape {np.shape(snr_db)}; allowed: a scalar or a shape "
                          f"broadcastable to signal.shape[:-1] = {shape[:-1]}")
-    return _add_noise(key, jnp.asarray(signal, jnp.float64), jnp.asarray(snr_db, jnp.float64))
+    return _add_noise(key, jnp.asarray(signal, jnp.float64), jnp.asarray(snr_db, jnp.float64), reference)
