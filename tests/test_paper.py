@@ -9,7 +9,9 @@ and seeds), then asserts the paper's checkable statements on its JSON:
 * the five Fig. 25 vehicle frequencies 2.906 ... 3.249 Hz;
 * frequencies rise with the slip modulus and fall with the prestress;
 * the identification error grows with the roughness grade;
-* the Fig. 18 example inverts to about 20 % prestress loss.
+* the Fig. 18 example inverts to about 20 % prestress loss;
+* the SNR study's score rises as the SNR falls under the paper's 0 dBW noise reference;
+* every number in report.md comes from results.json or from the paper's printed values.
 
 Tolerances are stated where they are used. Unit tests of the selection, the settings, the
 comparison helper and the disturbance scaling need no crossing.
@@ -19,13 +21,14 @@ import contextlib
 import io
 import json
 import math
+import re
 
 import numpy as np
 import pytest
 
 import vcb_jax as vcb
 from vcb_jax import batch, cli, presets
-from vcb_jax.studies import engine, paper
+from vcb_jax.studies import cited, engine, paper
 from vcb_jax.studies.condition import invert_prestress
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -181,9 +184,9 @@ def test_prestress_loss_example_inverts_to_about_20_percent(quick):
 
 def test_identification_error_grows_with_roughness_grade(quick):
     # Sec. 5.7, Figs. 22-23 (Model 1): the mean identification score over the seeds grows
-    # from the smooth road to grade A to grade B; at grade C the road's own peaks already
-    # dominate (the picks are those of B, whose profile C scales by sqrt(2)), so only C >= B
-    # up to 0.02 is asserted (one more mode found would lower the score by ~0.25 / seeds).
+    # from the smooth road to grade A to grade B; at grade C (an independent road, G_d(n0)
+    # twice B's) the road's own peaks already dominate, so only C >= B up to 0.02 is asserted
+    # (one more mode found would lower the score by ~0.25 / seeds).
     levels = {m["group"]: m["score"] for m in quick[2]["roughness_grades"]["numbers"]["per_level"]}
     s = [levels[k] for k in ("smooth", "grade A", "grade B", "grade C")]
     assert s[0] < s[1] < s[2]
@@ -291,3 +294,137 @@ def test_buckled_prestress_is_reported_not_simulated():
     assert not rec.finite[0] and np.all(np.isnan(rec.vehicle_acc[0]))
     # the inversion refuses frequencies outside its table rather than extrapolating
     assert math.isnan(invert_prestress(br, 5.0, p_curve=[0.0, 1e9], f1_curve=[1.4, 1.0], newton_steps=0))
+
+
+# ---------------------------------------------------------------------------------------
+# only computed claims in report.md
+
+# A number printed before one of these units (or in a table column whose header names it) is
+# looked up as value x scale: results.json keeps SI units and fractions.
+UNIT_SCALES = {"%": (100.0,), "mm": (1e3, 1.0), "kN": (1e-3, 1.0), "MN": (1e-6,), "MPa": (1e-6, 1.0),
+               "GPa": (1e-9,), "t": (1e-3, 1.0)}
+UNIT = re.compile(r"(?<![\w])(%|mm|kN|MN|MPa|GPa|t)(?![\w])")
+NUMBER = re.compile(r"(?<![\w.])[-+]?(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?(?![\w])", re.I)
+# names, not claims: citations, section/figure/table/model/mode numbers, identifiers, exponents
+NOT_CLAIMS = [r"`[^`]*`", r"!\[[^\]]*\]\([^)]*\)", r"\]\(#[^)]*\)", r"\*Appl\. Sci\.\* \d+, \d+, \d+",
+              r"\bSecs?\. [\d.]+(?:-[\d.]+)?", r"\bFigs?\. \d+[a-z]?(?:[-, ]+\d+[a-z]?)*", r"\bTable \d+",
+              r"\bModels? \d(?:-\d)?", r"\b[fk]\d(?:\.\.[fk]?\d)?", r"\bmodes? \d+(?:-\d+)?", r"\(\d{4}\)",
+              r"\b[A-Za-z]+\d+\w*", r"\w+_\w+", r"§\d+", r"m[²³]|/s²", r"\d+\^-?\(?[-\w/]+\)?", r"\bn\^2"]
+SMALL_INTEGER = 20   # counts, indices, seeds and the integers of formulas are not looked up
+
+
+def _leaves(obj, out):
+    if isinstance(obj, bool):
+        return out
+    if isinstance(obj, (int, float)):
+        out.append(float(obj))
+    elif isinstance(obj, dict):
+        for v in obj.values():
+            _leaves(v, out)
+    elif isinstance(obj, list):
+        for v in obj:
+            _leaves(v, out)
+    return out
+
+
+def _half_unit(token):
+    """Half a unit of the token's last printed digit (its rounding interval)."""
+    mant, _, exp = token.lower().lstrip("+-").partition("e")
+    digits = len(mant.split(".")[1]) if "." in mant else 0
+    return 0.5 * 10.0 ** (-digits) * (10.0 ** int(exp) if exp else 1.0)
+
+
+def _explained(token, unit_text, values, printed):
+    """A run's value (SI, fractions) at the unit's scale, or a printed value as printed."""
+    x = float(token)
+    if x == int(x) and abs(x) <= SMALL_INTEGER:
+        return True
+    m = UNIT.search(unit_text)
+    scales = UNIT_SCALES[m.group(1)] if m else (1.0,)
+    tol = _half_unit(token) * (1 + 1e-9)
+    return (any(abs(abs(v * s) - abs(x)) <= tol for v in values for s in scales)
+            or any(abs(abs(v * s) - abs(x)) <= tol for v in printed for s in set(scales) | {1.0}))
+
+
+def unexplained_numbers(report, data, cited_values):
+    """Numbers of ``report`` (report.md text) that no numeric value of ``data`` (results.json:
+    its numbers, settings, checks and the paper's values it carries) nor ``cited_values``
+    gives when rounded to the printed digits. Each study's section is matched against that
+    study's values only (plus meta and the cited ones); the summary against all."""
+    by_name = {s["name"]: s for s in data["studies"]}
+    everything = _leaves(data, [])
+    common = _leaves(data["meta"], [])
+    printed = [float(v) for v in cited_values]
+    text = report.replace(data["meta"].get("machine", ""), " ")
+    bad, name, header = [], None, None
+    for line in text.splitlines():
+        m = re.match(r"## .*\(`(\w+)`\)$", line)
+        if line.startswith("## "):
+            name = m.group(1) if m else None
+        values = everything if name is None else _leaves(by_name[name], list(common))
+        for pattern in NOT_CLAIMS:
+            line = re.sub(pattern, " ", line)
+        cells = re.split(r"(?<!\\)\|", line)
+        if line.startswith("|") and header is None:
+            header = cells
+        elif not line.startswith("|"):
+            header = None
+        for i, cell in enumerate(cells):
+            unit_header = header[i] if header is not None and i < len(header) and cells is not header else ""
+            for hit in NUMBER.finditer(cell):
+                after = cell[hit.end():hit.end() + 5]
+                unit_text = after if UNIT.match(after.lstrip()) else unit_header
+                if not _explained(hit.group(0), unit_text, values, printed):
+                    bad.append((name, hit.group(0), line.strip()[:120]))
+    return bad
+
+
+def test_report_holds_only_computed_or_cited_numbers(quick):
+    # every number of report.md is one of this run's (results.json) or one the paper prints
+    # (the presets' paper records carried in results.json, studies/cited.py), to its printed
+    # digits; integers up to 20 (counts, indices) are not looked up
+    _, out, _, _, _, data = quick
+    assert unexplained_numbers((out / "report.md").read_text(), data, cited.printed_values()) == []
+
+
+def test_report_scan_catches_a_number_nobody_computed():
+    # the scan itself: a planted number fails, the same number present in the results passes,
+    # in prose (with its unit) and in a table column (unit in the header)
+    data = {"meta": {"mode": "quick", "machine": "x86 Python 3.11.7"},
+            "studies": [{"name": "s", "numbers": {"p_n": 2.277e7, "err": -0.0142}}]}
+    report = ("Wu et al., *Appl. Sci.* 2023, 13, 12534; x86 Python 3.11.7\n\n## Sec. 4: T (`s`)\n\n"
+              "design prestress 22.77 MN, f2 low by 1.42 %; matches to 4e-6\n\n"
+              "| mode | error (%) |\n|---|---|\n| 2 | -1.42 |\n| 3 | -1.8 |\n")
+    bad = unexplained_numbers(report, data, [])
+    assert [b[1] for b in bad] == ["4e-6", "-1.8"]
+    assert unexplained_numbers(report.replace("22.77", "22.78"), data, [])[0][1] == "22.78"
+    assert unexplained_numbers(report, data, [4e-6, 0.018]) == []
+
+
+def test_table1_paper_errors_are_the_printed_ones(quick):
+    # docs/theory.md §7: Table 1 prints the errors vs the test as 1.06/7.93/9.12/3.55 % (FE free)
+    # and 0.72/7.61/8.14/3.77 % (vehicle); the report shows those, not values recomputed from
+    # the rounded frequencies (0.72/8.20/9.21/3.54)
+    jb = quick[2]["jiubao"]
+    rows = jb["table"]["rows"]
+    assert [r[5].split("(")[1].rstrip(")") for r in rows] == ["1.06", "7.93", "9.12", "3.55"]
+    assert [r[6].split("(")[1].rstrip(")") for r in rows] == ["0.72", "7.61", "8.14", "3.77"]
+
+
+def test_snr_score_rises_as_snr_falls_under_the_0dbw_reference(quick):
+    # docs/theory.md §6: with noise referenced to 0 dBW (sigma = 10^(-SNR/20) m/s², the paper's
+    # convention) the noise grows 10 dB per step against a fixed record, so the identification
+    # must degrade: at 40 dB the noise rms exceeds the record's and a mode is lost or moved
+    # (score up by more than 0.05 = a fifth of one missed mode) while 70 dB stays as clean
+    # (within 0.01). Each step may not improve the score by more than 0.01 (seed scatter).
+    # The measured reference is shown beside it: its noise is 10^(-SNR/20) sqrt(1 ms/dt) of the
+    # record's rms, <= 1 % at 40 dB for dt >= 1 ms.
+    snr = quick[2]["snr"]["numbers"]
+    assert snr["paper_reference"] == "0dBW" and snr["references"] == ["0dBW", "measured"]
+    clean = snr["per_level"][0]["score"]
+    s = snr["scores_by_reference"]["0dBW"]
+    assert s[-1] > clean + 0.05 and abs(s[0] - clean) < 0.01
+    assert all(b >= a - 0.01 for a, b in zip(s, s[1:]))
+    assert snr["noise_to_record_rms"]["0dBW"]["40"] > 1.0
+    assert max(snr["noise_to_record_rms"]["measured"].values()) <= 0.01 * (1 + 1e-9)
+    assert _check(quick[2]["snr"], "rises as the SNR falls")["agrees"]

@@ -136,6 +136,7 @@ def slip_modulus(settings, out, show_progress):
     ks = [float(v) * 1e6 for v in settings["values_mpa"]]
     bridges = [br.replace(section=br.section.replace(ks=k)) for k in ks]
     labels = [f"{v:g} MPa" for v in settings["values_mpa"]]
+    design_mpa = float(br.section.ks) / 1e6
     cases, sw = _sweep(sc, bridges, labels, settings, show_progress, "slip modulus")
     fe = sw["fe"]
     curve_ks = np.logspace(0, 5, int(settings["curve_points"])) * 1e6
@@ -155,7 +156,7 @@ def slip_modulus(settings, out, show_progress):
         for k in range(4):
             ax.semilogx(curve_ks / 1e6, curve[:, k], lw=1.2, label=f"FE f{k + 1}")
             ax.semilogx(np.asarray(ks) / 1e6, f_id[:, k], "o", color=f"C{k}", ms=4)
-        ax.axvline(5138.2, color="0.5", ls="--", lw=0.8, label="design 5138.2 MPa")
+        ax.axvline(design_mpa, color="0.5", ls="--", lw=0.8, label=f"design {design_mpa:g} MPa")
         ax.set_xlabel("slip modulus ks (MPa)", fontsize=8)
         ax.set_ylabel("frequency (Hz); dots: identified", fontsize=8)
         ax.grid(alpha=0.3)
@@ -168,8 +169,8 @@ def slip_modulus(settings, out, show_progress):
     table["columns"].insert(1, "FE free f1..f4 (Hz)")
     for row, f in zip(table["rows"], fe):
         row.insert(1, ", ".join(f"{x:.3f}" for x in f))
-    return result(varied="slip modulus ks = " + ", ".join(labels) + " (design 5138.2 MPa)",
-                  numbers=dict(per_case=sw["per_case"], fe_free_hz=fe.tolist(),
+    return result(varied="slip modulus ks = " + ", ".join(labels) + f" (design {design_mpa:g} MPa)",
+                  numbers=dict(per_case=sw["per_case"], fe_free_hz=fe.tolist(), design_ks_mpa=design_mpa,
                                curve=dict(ks_mpa=(curve_ks / 1e6).tolist(), frequencies_hz=curve.tolist())),
                   checks=checks, table=table, figures=files, paper=dict(values_mpa=list(settings["values_mpa"])),
                   assumptions=["Sec. 5 vehicle: 1200 kg, 500 kN/m, damping ratio 0.2, 5 m/s; design prestress"])
@@ -224,12 +225,14 @@ def prestress(settings, out, show_progress):
               check("drive-by loop: f1 identified from a crossing of the girder at 0.8e6 kN, "
                     "inverted on our curve, gives the 20 % loss", 1.0 - p_driveby / design, 0.20,
                     tolerance=0.05, explanation="identification error of f1 times the slope dP/df1")]
-    for p, b in zip(values, buckled):
-        checks.append(check(f"prestress {force_label(p)} lies below the buckling load "
-                            f"({pcr / 1e3:.4g} kN): P/P_cr = {p / pcr:.3f}", p / pcr, "< 1",
-                            agrees=not b,
-                            explanation="our calibrated girder buckles below this prestress: "
-                                        "the case has no vibration to identify and is not simulated"))
+    # the buckling ratios are ours (the paper does not discuss buckling): notes, not comparisons
+    notes = [f"buckling load of our girder {pcr / 1e3:.4g} kN: P/P_cr = "
+             + ", ".join(f"{p / pcr:.3f} ({force_label(p)}" + (", buckled: not simulated)" if bk else ")")
+                         for p, bk in zip(values, buckled))]
+    notes.append(f"the Fig. 18 agreement holds by construction: our Jiubao section is calibrated to this very "
+                 f"example (f1 = {f1_target:g} Hz at {force_label(p_ex)}, fe/calibrate.py), and f1 at "
+                 f"{force_label(p_ex)} on our curve is {f1_at_example:.4f} Hz; the drive-by loop checks the "
+                 "identification, not the model")
     files = []
     if out is not None:
         fig, axes = new_figure(2, len(bridges), height_per_row=2.8)
@@ -279,4 +282,5 @@ def prestress(settings, out, show_progress):
                                                            inferred_n=p_ex, loss=0.2)),
                   assumptions=["Sec. 5 vehicle: 1200 kg, 500 kN/m, damping ratio 0.2, 5 m/s",
                                "prestress = axial compression through the centroid (the paper's model)",
-                               f"buckling load of our girder {pcr:.4g} N"])
+                               f"buckling load of our girder {pcr:.4g} N"],
+                  notes=notes)

@@ -22,35 +22,41 @@ from vcb_jax.fe.modal import mode_shapes
 from vcb_jax.identification import identify as idf
 from vcb_jax.plotting import plots
 from vcb_jax.presets import jiubao as jiubao_preset
+from vcb_jax.studies.cited import TABLE1_ERRORS_PCT
 from vcb_jax.studies.common import fmt, result, save_figure, study, thin
 from vcb_jax.studies.engine import Case, check, fe_frequencies, progress, run_cases
 from vcb_jax.studies.sweeps import JIUBAO_PROBE, jiubao_grid
 
 
 def _table1(fe, f_bridge, f_vehicle, paper):
+    """Table 1 with the paper's values beside ours; its error columns are the paper's printed
+    errors (``cited.TABLE1_ERRORS_PCT``), not recomputed from its rounded frequencies."""
     rows, cells = [], []
     for k in range(4):
         test, p_free, p_bridge, p_vehicle = paper[k + 1]
+        e_free, e_vehicle = TABLE1_ERRORS_PCT[k + 1]
         rows.append([str(k + 1), f"{test:.2f}",
                      f"{fe[k]:.3f} ({p_free:.2f})", f"{fmt(f_bridge[k], '.3f')} ({p_bridge:.2f})",
                      f"{fmt(f_vehicle[k], '.3f')} ({p_vehicle:.2f})",
-                     f"{100 * (fe[k] / test - 1):+.2f} ({100 * (p_free / test - 1):+.2f})",
-                     f"{100 * (f_vehicle[k] / test - 1):+.2f} ({100 * (p_vehicle / test - 1):+.2f})"])
+                     f"{100 * (fe[k] / test - 1):+.2f} ({e_free:.2f})",
+                     f"{fmt(100 * (f_vehicle[k] / test - 1), '+.2f')} ({e_vehicle:.2f})"])
         cells.append(dict(order=k + 1, test_hz=test, fe_free_hz=float(fe[k]),
                           fe_forced_bridge_hz=float(f_bridge[k]), fe_forced_vehicle_hz=float(f_vehicle[k]),
                           paper_fe_free_hz=p_free, paper_fe_forced_bridge_hz=p_bridge,
                           paper_fe_forced_vehicle_hz=p_vehicle,
                           fe_free_error_vs_test=float(fe[k] / test - 1),
-                          vehicle_error_vs_test=float(f_vehicle[k] / test - 1)))
+                          vehicle_error_vs_test=float(f_vehicle[k] / test - 1),
+                          paper_printed_error_pct=dict(fe_free=e_free, fe_forced_vehicle=e_vehicle)))
     return dict(columns=["order", "test (Hz)", "FE free: ours (paper)", "FE forced, bridge: ours (paper)",
-                         "FE forced, vehicle: ours (paper)", "FE free vs test, %: ours (paper)",
-                         "vehicle vs test, %: ours (paper)"], rows=rows), cells
+                         "FE forced, vehicle: ours (paper)", "FE free vs test, %: ours (paper, as printed)",
+                         "vehicle vs test, %: ours (paper, as printed)"], rows=rows), cells
 
 
-CALIBRATION = ("the paper does not print its section (Fig. 4b); ours (presets.jiubao) is a "
-               "deck-on-U-girder section calibrated to the paper's FE frequencies (f1 within "
-               "1 %, f2-f4 within 3 %), so our FE free frequencies differ from the paper's by "
-               "that calibration residual (f2, f3 low by 1.4 and 1.8 %)")
+def _calibration(fe, paper):
+    off = ", ".join(f"{100 * (fe[k] / paper[k + 1][1] - 1):+.2f} %" for k in range(4))
+    return ("the paper does not print its section (Fig. 4b); ours (presets.jiubao) is a deck-on-U-girder "
+            "section calibrated to the paper's FE frequencies (f1 within 1 %, f2-f4 within 3 %), so our FE "
+            f"free frequencies differ from the paper's by that calibration residual: {off} for modes 1-4")
 
 
 @study("jiubao", section="Sec. 4", figures="Figs. 5-7, Table 1",
@@ -116,14 +122,19 @@ def jiubao(settings, out, show_progress):
                    max_bridge_acc=float(np.abs(rec.bridge_acc[0]).max()),
                    max_bridge_deflection=float(-rec.bridge_disp[0].min()),
                    n_samples=int(rec.n_steps), dt_s=dt, duration_s=float(rec.t(0)[-1]),
-                   simulate_wall_s=wall)
+                   simulate_wall_s=wall, design_prestress_n=float(br.prestress),
+                   fe_free_vs_paper=[float(fe[k] / paper[k + 1][1] - 1) for k in range(4)],
+                   forced_vs_our_free=dict(bridge=(f_b / fe - 1).tolist(), vehicle=(f_v / fe - 1).tolist()),
+                   paper_forced_vs_free=dict(
+                       bridge=[paper[k + 1][2] / paper[k + 1][1] - 1 for k in range(4)],
+                       vehicle=[paper[k + 1][3] / paper[k + 1][1] - 1 for k in range(4)]))
     return result(varied="nothing: the test crossing of Sec. 4", numbers=numbers, checks=checks,
                   table=table, figures=files,
                   paper=dict(table1={str(k): list(v) for k, v in paper.items()}),
                   assumptions=[f"dt = {dt:.6g} s, {settings['n_modes']} modes with the static correction "
-                               "(matches the full basis to 4e-6 in the 0-5 Hz vehicle spectrum)",
-                               "smooth road, bridge undamped, design prestress 22.77 MN",
-                               CALIBRATION])
+                               "(docs/theory.md §3)",
+                               f"smooth road, bridge undamped, design prestress {br.prestress / 1e6:.2f} MN",
+                               _calibration(fe, paper)])
 
 
 @study("running_time", section="Sec. 4", figures="Fig. 8",
@@ -184,11 +195,10 @@ def running_time(settings, out, show_progress):
               check("wall time of the computation (s), k = " + ", ".join(str(d["spans"]) for d in main),
                     [round(d["wall_s"], 3) for d in main], [paper[d["spans"]] for d in main],
                     tolerance=0.05, unit="s",
-                    explanation="the paper's four numbers equal the crossed length / 10 m/s "
-                                "(55, 140, 225, 303 m) to 0.1 s, so they are most likely the "
-                                "simulated durations, which we reproduce exactly; our computing "
-                                "time is far shorter (modal basis, O(modes) work per step) and is "
-                                "measured on a shared 2-core CPU, so it is inflated")]
+                    explanation=f"the paper's four numbers equal the crossed length / {v:g} m/s "
+                                f"({', '.join(f'{x:g}' for x in starts[1:5])} m) to 0.1 s, so they are most "
+                                "likely the simulated durations, which we reproduce; our computing "
+                                "time is far shorter (modal basis, O(modes) work per step)")]
     files = []
     if out is not None:
         from vcb_jax.studies.common import new_figure
@@ -221,7 +231,8 @@ def running_time(settings, out, show_progress):
                           "our wall time (s)", "of which modal analysis (s)", "first call incl. compile (s)",
                           "identified f1..f4 (Hz)"], rows=rows)
     return result(varied="number of spans crossed (1-4), record ending when the vehicle leaves span k",
-                  numbers=dict(runs=per, fe_free_hz=fe.tolist()), checks=checks, table=table,
+                  numbers=dict(runs=per, fe_free_hz=fe.tolist(), crossed_length_m=starts[1:5].tolist()),
+                  checks=checks, table=table,
                   figures=files, paper=dict(running_time_s={str(k): v for k, v in paper.items()}),
                   assumptions=[f"wall time of vcb.simulate (validated, jitted) after a warm-up call, "
                                f"median of {settings['repeats']}; dt = {dt:g} s; the vehicle is on the "

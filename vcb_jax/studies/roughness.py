@@ -11,10 +11,11 @@
 * ``roughness_speed``: grade A, 5-30 m/s (Fig. 24); ``roughness_mass``: grade A, the five
   vehicles of constant f_v ~ 2.9 Hz (Fig. 25).
 
-The paper does not restate the vehicle of the Jiubao roughness studies; we use its test
-vehicle (35 t, 11 667 kN/m, damping ratio 0.2) at 10 m/s, the first of the Fig. 25 vehicles.
-Seeds are common random numbers: seed k gives the same realisation shape at every grade
-(the profile scales with sqrt(G_d(n0))), which isolates the effect of the grade.
+The Jiubao roughness studies use the paper's test vehicle (35 t, 11 667 kN/m, damping ratio
+0.2) at 10 m/s, the first of the Fig. 25 vehicles. In the grades study seed k of each level is
+an independent realisation (the key of seed k folded with the level's index), so two grades
+do not share one road scaled by sqrt(G_d(n0)); the speed and vehicle studies keep one
+realisation per seed across their levels (common random numbers).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 from vcb_jax.model import Vehicle
 from vcb_jax.presets import beam30, jiubao
 from vcb_jax.roads.roughness import COEFFICIENTS, iso8608
+from vcb_jax.studies.cited import BEAM30_INPUTS
 from vcb_jax.studies.common import fmt, new_figure, result, save_figure, study, thin
 from vcb_jax.studies.engine import Case, check, fe_frequencies, run_cases, spectrum
 from vcb_jax.studies.sweeps import group_means, jiubao_grid, jiubao_profiles, run_sweep, sweep_figure, sweep_table
@@ -109,12 +111,7 @@ def roughness_models(settings, out, show_progress):
                                 f"{fe[0] - half_bin:.3f}/{fe[0] + half_bin:.3f} Hz about our FE f_b = {fe[0]:.4f} Hz"),
               check("smooth road: bridge lines in the mid-span acceleration spectrum, modes 1-3 (Hz)",
                     bridge_lines, list(paper["bridge"]), tolerance=0.005 + half_bin, unit="Hz",
-                    explanation=f"E I = 27.5 GPa x 0.175 m^4 and m = 1000 kg/m give the Euler-Bernoulli "
-                                f"f_n = n^2 x {fe[0]:.4f} Hz (our FE: {', '.join(f'{x:.3f}' for x in fe)} Hz); "
-                                "the paper's 3.87 Hz is what the short record shows for mode 1 (we find it "
-                                "too), but its 15.27 and 33.33 Hz ('as printed') lie below n^2 f_1 of its own "
-                                "inputs, by 0.3 % and 3.3 %: the paper's model must differ there (e.g. rotary "
-                                "inertia or shear, which soften the higher modes)")]
+                    explanation=_beam30_note(fe, paper["bridge"]))]
     per = []
     for i, c in enumerate(cases):
         f, a = spectrum(rec.vehicle_acc[i], float(rec.dt[i]), f_max=5.0)
@@ -184,12 +181,32 @@ def roughness_models(settings, out, show_progress):
                         fmt(r["max_spectrum_amplitude"], ".3g")] for r in per])
     return result(varied=f"road model (Models 1-3 at grade {grade}) against a smooth road",
                   numbers=dict(smooth_lines_hz=lines, bridge_lines_hz=bridge_lines, fe_free_hz=fe.tolist(),
-                               vehicle_frequency_hz=fv, driving_frequency_hz=v / L, per_road=per),
+                               vehicle_frequency_hz=fv, driving_frequency_hz=v / L, per_road=per,
+                               euler_bernoulli_f1_hz=_beam30_euler_bernoulli_hz(),
+                               paper_lines_below_n2_f1=[1 - p / (n * n * _beam30_euler_bernoulli_hz())
+                                                        for n, p in enumerate(paper["bridge"], 1)]),
                   checks=checks, table=table, figures=files, paper=dict(lines_smooth=paper),
                   assumptions=[f"grade {grade} for the rough cases (the models' grades A-C are all drawn in "
                                "the profile panels)", f"every mode, dt = {settings['dt']:g} s, "
                                f"profile dx = {dx:g} m, {settings['n_harmonics']} harmonics, seed "
                                f"{settings['seed']}"])
+
+
+def _beam30_euler_bernoulli_hz():
+    """f1 of the printed 30 m beam as a simply supported Euler-Bernoulli beam, Hz."""
+    b = BEAM30_INPUTS
+    return float((np.pi / b["L_m"]) ** 2 * np.sqrt(b["E_pa"] * b["I_m4"] / b["m_kg_per_m"]) / (2 * np.pi))
+
+
+def _beam30_note(fe, paper_lines):
+    b, f1 = BEAM30_INPUTS, _beam30_euler_bernoulli_hz()
+    below = ", ".join(f"{p:g} Hz by {100 * (1 - p / (n * n * f1)):.1f} %"
+                      for n, p in enumerate(paper_lines, 1) if n > 1)
+    return (f"E I = {b['E_pa'] / 1e9:g} GPa x {b['I_m4']:g} m^4 and m = {b['m_kg_per_m']:g} kg/m give the "
+            f"Euler-Bernoulli f_n = n^2 x {f1:.4f} Hz (our FE: {', '.join(f'{x:.3f}' for x in fe)} Hz); the paper's "
+            f"mode-1 line is what the short record shows for mode 1 (we find it too), but its higher lines ('as "
+            f"printed') lie below n^2 f_1 of its own inputs ({below}): the paper's model must differ there (e.g. "
+            "rotary inertia or shear, which soften the higher modes)")
 
 
 def _test_vehicle(speed=10.0):
@@ -206,16 +223,18 @@ def roughness_grades(settings, out, show_progress):
     br = sc.bridge
     veh = _test_vehicle(settings["speed"])
     grid = jiubao_grid()
-    keys = [jax.random.PRNGKey(s) for s in range(int(settings["seeds"]))]
     coef = settings["coefficients"]
     levels = [("smooth", None)] + [(f"grade {g}", g) for g in settings["grades"]] + \
              [(f"{g0:.0e} m³", float(g0)) for g0 in settings["extra_levels"]]
     cases, groups = [], []
-    for name, g in levels:
+    for i, (name, g) in enumerate(levels):
         if g is None:
             cases.append(Case(br, veh, label="smooth"))
             groups.append(name)
             continue
+        # seed s of level i: the same seed sequence at every level, an independent realisation
+        # per level (fold_in), so that equal scores of two grades are not built in
+        keys = [jax.random.fold_in(jax.random.PRNGKey(s), i) for s in range(int(settings["seeds"]))]
         for s, (r, sl) in enumerate(jiubao_profiles(keys, g, grid=grid, coefficients=coef,
                                                     n_harmonics=settings["n_harmonics"])):
             cases.append(Case(br, veh, profile=r, slope=sl, label=f"{name}, seed {s}"))
@@ -245,6 +264,7 @@ def roughness_grades(settings, out, show_progress):
                                    ([g0[m["group"]] or 1e-13 for m in means],
                                     {"max |vehicle acc.| (m/s²)": [m["max_vehicle_acc"] for m in means]},
                                     "G_d(n0) (m³)", "vehicle", True)])]
+    notes, ratios = _grades_notes(means, g0, coef, settings)
     table = dict(columns=["road", "G_d(n0) (m³)", "seeds", "mean score", "mean identified f1..f4 (Hz)",
                           "mean max |acc| (m/s²)"],
                  rows=[[m["group"], fmt(g0[m["group"]], ".3g"), str(m["n_cases"]), fmt(m["score"], ".3f"),
@@ -254,16 +274,37 @@ def roughness_grades(settings, out, show_progress):
                          + (", and G_d(n0) = " + ", ".join(f"{x:g}" for x in settings["extra_levels"]) + " m³"
                             if settings["extra_levels"] else ""),
                   numbers=dict(per_case=sw["per_case"], per_level=means, fe_free_hz=sw["fe"][0].tolist(),
-                               g0_m3=g0),
+                               g0_m3=g0, **ratios),
                   checks=checks, table=table, figures=[f for f in files if f],
                   paper=dict(coefficients="Model 1 (Yang), band 0.01-5 cycle/m, 3000 harmonics"),
-                  assumptions=[f"test vehicle at {settings['speed']:g} m/s (not restated by the paper)",
-                               f"{settings['seeds']} seeds per level (common random numbers)",
+                  assumptions=[f"test vehicle ({veh.mass / 1e3:g} t, {veh.stiffness / 1e3:g} kN/m) at "
+                               f"{settings['speed']:g} m/s",
+                               f"{settings['seeds']} seeds per level, independent realisations per level",
                                "score = mean over modes 1-4 of min(|f_id/f_FE - 1|, 1), a missed mode = 1"],
-                  notes=["Model 1 grade A (G_d(n0) = 0.001e-6 m³, as printed) is 16 000 times below "
-                         "ISO grade A; even so it already doubles the vehicle acceleration of the smooth "
-                         "road, and from about 1e-8 m³ up the road's own peaks dominate the 0-5 Hz "
-                         "vehicle spectrum: blind identification from the vehicle then fails."])
+                  notes=notes)
+
+
+def _grades_notes(means, g0, coef, settings):
+    """Sentences of the grades study, generated from its numbers, and the ratios they quote:
+    grade A of the coefficient set against ISO grade A, and the scores of the extra G_d(n0)
+    levels when run. Returns (notes, ratios)."""
+    by = {m["group"]: m for m in means}
+    notes, ratios = [], {}
+    if "grade A" in by and by["smooth"]["max_vehicle_acc"]:
+        iso_a = COEFFICIENTS["iso"]["A"] * 1e-6
+        ratios = dict(iso_grade_a_m3=iso_a, iso_a_over_grade_a=iso_a / g0["grade A"],
+                      grade_a_peak_acc_over_smooth=by["grade A"]["max_vehicle_acc"] / by["smooth"]["max_vehicle_acc"])
+        notes.append(f"{coef} grade A: G_d(n0) = {fmt(g0['grade A'], '.3g')} m³, "
+                     f"{fmt(ratios['iso_a_over_grade_a'], '.3g')} times below ISO grade A ({fmt(iso_a, '.3g')} m³); "
+                     f"its mean peak vehicle acceleration is {fmt(ratios['grade_a_peak_acc_over_smooth'], '.3g')} "
+                     f"times the smooth road's, its mean score {fmt(by['grade A']['score'], '.3f')} against "
+                     f"{fmt(by['smooth']['score'], '.3f')}")
+    extra = [m for m in means if m["group"].endswith(" m³")]
+    if extra:
+        notes.append("mean score at G_d(n0) = " + ", ".join(f"{fmt(g0[m['group']], '.0e')}: {fmt(m['score'], '.3f')}"
+                                                             for m in extra) + " m³")
+    notes.append(f"seed s of every level is an independent realisation ({settings['seeds']} per level)")
+    return notes, ratios
 
 
 @study("roughness_speed", section="Sec. 5.7", figures="Fig. 24", title="Roughness grade A at 5-30 m/s",
@@ -295,7 +336,8 @@ def roughness_speed(settings, out, show_progress):
                   numbers=dict(per_case=sw["per_case"], per_speed=means, fe_free_hz=sw["fe"][0].tolist()),
                   table=sweep_table(sw["per_case"], "v (m/s)", first_only=settings["seeds"] > 1),
                   figures=[f for f in files if f], paper=None,
-                  assumptions=["test vehicle (35 t), Model 1 coefficients, the same realisations at every speed",
+                  assumptions=[f"test vehicle ({jiubao().vehicle.mass / 1e3:g} t), Model 1 coefficients, the same "
+                               "realisations at every speed",
                                f"{settings['seeds']} seed(s); the table shows seed 0"],
                   notes=["the paper's numbers for this study are not in our reference (docs/theory.md §7)"])
 

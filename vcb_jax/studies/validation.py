@@ -21,8 +21,11 @@ from vcb_jax.presets import yang2004
 from vcb_jax.studies.common import new_figure, result, save_figure, study
 from vcb_jax.studies.engine import Case, check, run_cases, spectrum
 
+SERIES_MODES = 200
+"""Terms of the moving-force modal series used as the bridge reference."""
 
-def moving_force_midspan(L, EI, m, F, v, t, x, n_modes=200):
+
+def moving_force_midspan(L, EI, m, F, v, t, x, n_modes=SERIES_MODES):
     """Deflection, velocity and acceleration at x (m, m/s, m/s^2, up +) of a simply supported
     beam under a constant force F (N, up +) entering at t = 0 at speed v, beam at rest.
 
@@ -96,11 +99,14 @@ def validation(settings, out, show_progress):
     paper = dict(sc.paper)
     tol = float(settings["amplitude_tolerance"])
     checks = [
-        check("bridge fundamental frequency (Hz)", f_fe, paper["f_bridge"], tolerance=5e-5, unit="Hz",
+        check("bridge fundamental frequency (Hz) against our Euler-Bernoulli closed form (docs/theory.md §4; "
+              "the paper prints no value)", f_fe, paper["f_bridge"], tolerance=5e-5, unit="Hz",
               explanation="20 Hermite elements give the Euler-Bernoulli f1 to ~1e-6"),
-        check("vehicle frequency sqrt(kv/mv)/2pi (Hz)", float(veh.frequency), paper["f_vehicle"],
+        check("vehicle frequency sqrt(kv/mv)/2pi (Hz) against our closed form (arithmetic on the inputs)",
+              float(veh.frequency), paper["f_vehicle"],
               tolerance=5e-5, unit="Hz"),
-        check("closed-form lines of the vehicle spectrum: driving v/L, f_b - v/(2L), f_b + v/(2L) (Hz)",
+        check("closed-form lines of the vehicle spectrum: driving v/L, f_b - v/(2L), f_b + v/(2L) (Hz), "
+              "against our closed form (arithmetic on the inputs)",
               [lines["driving"], lines["lower"], lines["upper"]], list(paper["lines"]),
               tolerance=5e-4, unit="Hz",
               explanation="closed-form lines of docs/theory.md §4 (printed to 3 decimals)"),
@@ -149,7 +155,7 @@ def validation(settings, out, show_progress):
                    vehicle_spectrum_peak_hz=f_peak, nrmse=nrmse, peak_ratio_minus_1=amp,
                    max_abs=dict({f"ours_{k}": float(np.abs(ours[k]).max()) for k in ours},
                                 **{f"reference_{k}": float(np.abs(ref[k]).max()) for k in ref}),
-                   n_samples=int(t.size), duration_s=float(t[-1]))
+                   n_samples=int(t.size), duration_s=float(t[-1]), series_modes=SERIES_MODES)
     return result(varied="nothing (one crossing): our FE crossing against the closed forms",
                   numbers=numbers, checks=checks, table=table, figures=files,
                   paper=dict(f_bridge=paper["f_bridge"], f_vehicle=paper["f_vehicle"],
@@ -157,4 +163,6 @@ def validation(settings, out, show_progress):
                   assumptions=[f"every mode kept, dt = {dt:.6g} s (the record ends as the vehicle "
                                "leaves the beam), smooth road",
                                "reference for the vehicle: Yang, Lin & Yau (2004) closed form; "
-                               "for the bridge: exact moving-force modal series (200 modes)"])
+                               f"for the bridge: exact moving-force modal series ({SERIES_MODES} modes)",
+                               "the 'paper' values of the first three comparisons are our closed forms "
+                               "(presets.yang2004), not numbers printed by the paper"])

@@ -81,8 +81,9 @@ def speed(settings, out, show_progress):
     return result(varied="vehicle speed v = " + ", ".join(f"{v:g}" for v in speeds) + " m/s",
                   numbers=dict(per_speed=sw["per_case"], fe_free_hz=sw["fe"][0].tolist()),
                   table=table, figures=[f for f in files if f], paper=None,
-                  assumptions=["test vehicle (35 t, 11 667 kN/m, damping ratio 0.2): the paper does "
-                               "not restate the vehicle for Sec. 5.1",
+                  assumptions=[f"test vehicle ({sc.vehicle.mass / 1e3:g} t, {sc.vehicle.stiffness / 1e3:g} kN/m, "
+                               f"damping ratio {sc.vehicle.damping_ratio:g}): the paper does not restate the "
+                               "vehicle for Sec. 5.1",
                                f"every record covers the crossing exactly; n_steps common to the "
                                f"batch, dt = L/(v (n_steps - 1)) <= {settings['dt_max']:g} s"],
                   notes=[NO_PAPER] + _trend_notes(means, "v", "m/s"))
