@@ -65,7 +65,7 @@ def test_config_dicts_give_a_scenario_or_a_value_error(data):
         return
     assert isinstance(scenario, presets.Scenario)
     assert math.isfinite(scenario.dt) and scenario.dt > 0
-    assert set(cfg) == {"simulation", "roughness"}
+    assert set(cfg) == {"simulation", "roughness", "noise"}
 
 
 toml_values = st.sampled_from(['1', '0', '-1', '1e9', 'inf', 'nan', 'true', '"x"', '"1e9"', '[1, 2]', '[]',
