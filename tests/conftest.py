@@ -1,7 +1,17 @@
+import atexit
+import os
 import pathlib
+import shutil
+import tempfile
 
 import jax
 import pytest
+
+# The CLI's persistent compilation cache (vcb_jax.compile_cache) goes to a temporary folder in
+# tests (this process and the commands it starts), never into the user's cache folder.
+if not os.environ.get("VCB_COMPILE_CACHE_DIR"):
+    os.environ["VCB_COMPILE_CACHE_DIR"] = tempfile.mkdtemp(prefix="vcb-test-jax-cache-")
+    atexit.register(shutil.rmtree, os.environ["VCB_COMPILE_CACHE_DIR"], True)
 
 jax.config.update("jax_enable_x64", True)
 

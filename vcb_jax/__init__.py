@@ -16,6 +16,10 @@ if _sys.argv[:1] == ["-m"] or _os.path.basename(_sys.argv[0] if _sys.argv else "
         _signal.signal(_sig, _exit_at_once)
 
 from vcb_jax import xla_flags  # noqa: E402
+from vcb_jax.provenance import package_version as _package_version  # noqa: E402
+
+__version__ = _package_version()
+"""The installed distribution's version (pyproject.toml's for an uninstalled source tree)."""
 
 xla_flags.compile_loops_whole()  # before anything starts JAX's CPU client
 

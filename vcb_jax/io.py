@@ -12,6 +12,8 @@ leaves a truncated file where a complete one was. ``OutputFolder`` adds what a c
 * the main JSON lists the files the run owns (``files``, relative names): a rerun removes the
   files of the previous run's list that it did not write again (no stale figures), and never
   touches a file it does not own.
+
+It imports nothing of the package but ``provenance`` (which imports nothing of it).
 """
 
 from __future__ import annotations
@@ -93,7 +95,12 @@ def write_text(path, text: str) -> Path:
 
 
 def write_json(path, payload) -> Path:
-    """Write ``payload`` as indented JSON atomically (``jsonable`` for non-JSON types)."""
+    """Write ``payload`` as indented JSON atomically (``jsonable`` for non-JSON types); a dict
+    without a ``"provenance"`` key gets one (``vcb_jax.provenance.provenance()``)."""
+    from vcb_jax import provenance
+
+    if isinstance(payload, dict) and provenance.KEY not in payload:
+        payload = {**payload, provenance.KEY: provenance.provenance()}
     return write_text(path, json.dumps(payload, indent=2, default=jsonable) + "\n")
 
 

@@ -17,7 +17,7 @@ import sys
 import tomllib
 from pathlib import Path
 
-from vcb_jax import io
+from vcb_jax import compile_cache, io, provenance
 
 COMMANDS = ("modes", "simulate", "identify", "paper", "fit", "montecarlo")
 
@@ -76,9 +76,24 @@ def write_json(path: Path, payload) -> None:
     io.write_json(path, payload)
 
 
+def _inputs(args) -> dict | None:
+    """The scenario input of a run, for its provenance: the preset name, or the config path
+    and its TOML text."""
+    config = getattr(args, "config", None)
+    if config is not None:
+        try:
+            return {"config": str(config), "toml": Path(config).read_text(encoding="utf-8")}
+        except (OSError, UnicodeDecodeError):
+            return {"config": str(config)}
+    if hasattr(args, "preset"):
+        return {"preset": args.preset or getattr(args, "default_preset", None)}
+    return None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vcb", description="Vehicle crossing a slip composite "
                                      "girder bridge: modes, crossings, drive-by identification.")
+    parser.add_argument("--version", action="version", version=f"vcb {provenance.package_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         try:
@@ -100,6 +115,9 @@ def main(argv=None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    compile_cache.enable()
+    provenance.set_context(command_line=sys.argv[1:] if argv is None else argv, inputs=_inputs(args),
+                           seeds={"seed": args.seed} if getattr(args, "seed", None) is not None else None)
     try:
         return int(args.func(args) or 0)
     except (UsageError, ValueError) as exc:

@@ -64,6 +64,27 @@ class Response:
     probes: jax.Array
     finite: jax.Array
 
+    def save(self, path):
+        """Write to ``path`` (.npz with a JSON header; a folder gets response.npz), atomically;
+        ``Response.load`` reads it back bit for bit (``crossing.export``). Returns the file."""
+        from vcb_jax.crossing.export import save_response
+
+        return save_response(self, path)
+
+    @classmethod
+    def load(cls, path) -> Response:
+        """Read a file (or folder) written by ``save``."""
+        from vcb_jax.crossing.export import load_response
+
+        return load_response(path, cls)
+
+    def to_xarray(self):
+        """An xarray Dataset (time and probe coordinates, units as attributes); needs the
+        optional extra ``vcb_jax[xarray]``; ``.to_netcdf(path)`` writes NetCDF."""
+        from vcb_jax.crossing.export import response_to_xarray
+
+        return response_to_xarray(self)
+
 
 def exit_time(length, speed, acceleration):
     """Time at which x(t) = speed t + acceleration t^2 / 2 reaches ``length``, s."""
