@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from vcb_jax import cli, presets
+from vcb_jax.identification import files
 from vcb_jax.identification import identify as idf
 
 
@@ -135,6 +136,8 @@ def test_measured_csv_with_defects(record, tmp_path, capsys):
     assert abs(fc[0] / fe[0] - 1) < 0.01 and np.all(np.abs(fc[1:] / fe[1:] - 1) < 0.03)
     assert not (out / "spectra.png").exists()
     assert "order" in cap.out
+    run = files.load(out)  # the cleaned record (m/s^2) and its contact-point response
+    assert set(run.records) == {"vehicle_acc", "contact_acc"} and run.t.size == run.records["vehicle_acc"].size
 
 
 def test_measured_long_gap_is_an_error(record, tmp_path, capsys):
@@ -146,3 +149,32 @@ def test_measured_long_gap_is_an_error(record, tmp_path, capsys):
     rc = cli.main(["identify", "--measured", str(csv), "--speed", "10", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and "gap of 0.4" in err[-1] and "max_gap" in err[-1]
+
+
+def test_main_job_writes_the_records_and_spectra_it_identified(main_job):
+    # identify.json's frequencies are reproduced from records.npz (so the files hold what was
+    # identified), the CSVs equal the NPZs exactly (%.17g round-trips float64), and the
+    # spectra sit on the identification's grid: df = 1 / (n_fft dt), n_fft = 2^k >= 4 n.
+    from vcb_jax.identification.spectrum import fft_length
+
+    rc, out, _, _ = main_job
+    assert rc == 0
+    run = files.load(out)
+    assert files.load(out / "identify.json").result == run.result
+    assert set(run.records) == set(run.spectra) == {"vehicle_acc", "contact_acc", "bridge_acc"}
+    assert run.units["vehicle_acc"] == "m/s^2" and run.units["f_hz"] == "Hz"
+    s = presets.jiubao()
+    again = idf.identify_frequencies(run.records["vehicle_acc"], s.bridge, s.vehicle, 4, dt=s.dt)
+    np.testing.assert_array_equal(np.asarray(again), run.frequencies["vehicle_acc"])
+    for name, key, arrays in (("records.csv", "time_s", run.records), ("spectra.csv", "f_hz", run.spectra)):
+        lines = [ln for ln in (out / name).read_text().splitlines() if not ln.startswith("#")]
+        table = np.genfromtxt(lines, delimiter=",", names=True)
+        axis = run.t if key == "time_s" else run.f
+        np.testing.assert_array_equal(table[key], axis)
+        for sig, a in arrays.items():
+            col = f"{sig}_m_per_s2" if key == "time_s" else f"{sig}_amplitude_m_per_s2"
+            np.testing.assert_array_equal(table[col], a)
+    assert run.f[1] - run.f[0] == pytest.approx(1 / (fft_length(run.t.size, 4, None) * s.dt), rel=1e-12)
+    data = json.loads((out / "identify.json").read_text())
+    assert {"records.csv", "records.npz", "spectra.csv", "spectra.npz"} <= set(data["files"])
+    assert data["provenance"]["version"] and data["provenance"]["seeds"] == {"seed": 0}

@@ -93,3 +93,31 @@ def test_cli_version():
     run = subprocess.run([sys.executable, "-m", "vcb_jax", "--version"], capture_output=True, text=True,
                          timeout=120)
     assert run.returncode == 0 and run.stdout.strip() == f"vcb {vcb.__version__}"
+
+
+def _mc_result(grade):
+    from vcb_jax.montecarlo.results import MCResult
+
+    f = np.array([[1.0, 2.1], [np.nan, 1.9]])
+    fe = np.array([1.0, 2.0])
+    err = f / fe - 1
+    return MCResult(frequencies=f, fe_frequencies=fe, matched=f, error=err, success=np.abs(err) <= 0.06,
+                    finite=np.array([True, True]), tolerance=0.06, parameters={"grade": grade},
+                    timings={"total_s": 1.0})
+
+
+def test_montecarlo_load_takes_the_folder_and_returns_one_object_per_run(tmp_path):
+    from vcb_jax import montecarlo as mc
+
+    one = _mc_result("A")
+    one.save(tmp_path / "a")
+    back = mc.load(tmp_path / "a")  # the folder (IsADirectoryError before)
+    np.testing.assert_array_equal(back.frequencies, one.frequencies)
+    assert back.parameters == {"grade": "A"}
+    assert "provenance" in json.loads((tmp_path / "a" / "montecarlo.json").read_text())
+    mc.save_runs(tmp_path / "b" / "montecarlo.npz", [one])  # what `vcb montecarlo` writes for one run
+    assert isinstance(mc.load(tmp_path / "b"), type(one))
+    mc.save_runs(tmp_path / "c" / "montecarlo.npz", [one, _mc_result("C")], "grade", ["A", "C"])
+    assert [r.parameters["grade"] for r in mc.load(tmp_path / "c")] == ["A", "C"]
+    with pytest.raises(FileNotFoundError, match="no Monte-Carlo"):
+        mc.load(tmp_path)

@@ -8,8 +8,9 @@ probe, and printed beside the FE free-vibration frequencies and the paper's Tabl
 Measured: ``--measured FILE.csv --speed V --spans 55,85,...`` identifies a recorded body
 acceleration (cleaned by ``vcb_jax.identification.measured``) the same way.
 
-Writes to --out: identify.json (every number and the parameters that made it) and PNG
-figures (time histories, spectra with the picked peaks and pairs, mode shapes).
+Writes to --out: identify.json (every number and the parameters that made it), the records
+and spectra identified (``identification.files``: CSV and NPZ) and PNG figures (time
+histories, spectra with the picked peaks and pairs, mode shapes).
 """
 
 from __future__ import annotations
@@ -23,13 +24,13 @@ import time
 import numpy as np
 
 from vcb_jax.cli import UsageError, add_scenario_options, output_folder, scenario_from_args
+from vcb_jax.identification.files import RECORD_FILES, write_records
 
 # Errors vs the field test as the seed paper prints them (Table 1; docs/theory.md §7), %: FE free,
 # FE forced (vehicle). Used when the scenario's paper record has no "table1_errors".
 PAPER_TABLE1_ERRORS = {"jiubao": {1: (1.06, 0.72), 2: (7.93, 7.61), 3: (9.12, 8.14), 4: (3.55, 3.77)}}
 
-SIGNAL_LABELS = {"vehicle_acc": "FE forced (vehicle)", "contact_acc": "contact point",
-                 "bridge_acc": "FE forced (bridge)"}
+SIGNAL_LABELS = dict(vehicle_acc="FE forced (vehicle)", contact_acc="contact point", bridge_acc="FE forced (bridge)")
 
 
 def register(sub):
@@ -99,8 +100,7 @@ def _check_positive(name, value):
 
 def _ident_json(ident):
     pk, pr = ident.peaks, ident.pairs
-    v = np.asarray(pk.valid)
-    pv = np.asarray(pr.valid)
+    v, pv = np.asarray(pk.valid), np.asarray(pr.valid)
     return {
         "frequencies_hz": [None if not np.isfinite(f) else float(f) for f in np.asarray(ident.frequencies)],
         "paired": bool(ident.paired),
@@ -139,13 +139,11 @@ FIGURES = ("time_histories.png", "spectra.png", "mode_shapes.png")
 def run(args) -> int:
     if args.n_modes < 1:
         raise UsageError(f"--n-modes = {args.n_modes} is out of range; allowed: >= 1")
-    with output_folder(args, "identify.json", inputs=(args.config, args.measured), writes=FIGURES) as out:
+    inputs = (args.config, args.measured)
+    with output_folder(args, "identify.json", inputs=inputs, writes=FIGURES + RECORD_FILES) as out:
         if args.measured is not None:
             return run_measured(args, out)
         return run_simulated(args, out)
-
-
-# ---------------------------------------------------------------------------------------
 
 
 def _vehicle(args, base):
@@ -268,6 +266,8 @@ def run_simulated(args, out) -> int:
     ca = np.asarray(idf.contact_acceleration(va, dt, vehicle.mass, vehicle.stiffness, vehicle.damping,
                                              lowpass_hz=2 * settings.f_max))
     timings["identify_s"] = time.perf_counter() - t0
+    write_records(out, np.asarray(res.t), {"vehicle_acc": va, "contact_acc": ca, "bridge_acc": ba}, idents,
+                  source=scenario.name)
     n_fe = max(nm, 4)
     fe = np.asarray(natural_frequencies(bridge, n_fe))
 
@@ -379,18 +379,12 @@ def _print_table(scenario, rows, table1, fe, speed, vehicle):
                   f"{p['fe_free_hz']:>7.2f} {p['fe_forced_bridge_hz']:>6.2f} {p['fe_forced_vehicle_hz']:>7.2f} "
                   f"{100 * p['fe_free_error_vs_test']:>5.2f}% {100 * p['fe_forced_vehicle_error_vs_test']:>5.2f}%")
     print("blind identification vs our FE free vibration (Hz, error):")
-    def _percent(frac):
-        return None if frac is None else 100 * frac
-
     print(f"{'order':>5} {'FE free':>8} | {'bridge':>7} {'err':>7} | {'vehicle':>7} {'err':>7} | "
           f"{'contact':>7} {'err':>7}")
     for r in rows:
         print(f"{r['order']:>5} {r['fe_free_hz']:>8.4f} | "
-              + " | ".join(f"{_fmt(r[s + '_hz'])} {_fmt_pct(_percent(r[s + '_error_vs_fe_free']))}"
+              + " | ".join(f"{_fmt(r[s + '_hz'])} {_fmt_pct(_pct(r[s + '_hz'], r['fe_free_hz']))}"
                            for s in ("bridge_acc", "vehicle_acc", "contact_acc")))
-
-
-# ---------------------------------------------------------------------------------------
 
 
 def _parse_spans(text):
@@ -457,14 +451,16 @@ def run_measured(args, out) -> int:
             f = float(np.asarray(idents[s].frequencies)[k])
             r[s + "_hz"] = f if np.isfinite(f) else None
         rows.append(r)
+    records = {"vehicle_acc": rec.acc} | ({} if vehicle is None else {"contact_acc": np.asarray(
+        idf.contact_acceleration(rec.acc, rec.dt, vehicle.mass, vehicle.stiffness, vehicle.damping,
+                                 lowpass_hz=2 * settings.f_max))})
+    write_records(out, rec.t, records, idents, source=str(rec.source))
     if not args.no_figures:
         from vcb_jax.plotting import plots
 
         series = [("body acc. (cleaned)", rec.acc, "m/s²")]
         if vehicle is not None:
-            ca = np.asarray(idf.contact_acceleration(rec.acc, rec.dt, vehicle.mass, vehicle.stiffness,
-                                                     vehicle.damping, lowpass_hz=2 * settings.f_max))
-            series.append(("contact-point acc.", ca, "m/s²"))
+            series.append(("contact-point acc.", records["contact_acc"], "m/s²"))
         out.save_figure(plots.time_histories(rec.t, series, title=f"measured: {rec.source}"),
                         "time_histories.png")
         panels = [(SIGNAL_LABELS[s] if s != "vehicle_acc" else "vehicle (measured)", idents[s], "m/s²")

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 
 import jax
 import numpy as np
 
+from vcb_jax import io
 from vcb_jax.inverse.identifiability import Identifiability
 from vcb_jax.inverse.parameters import PARAMETERS, UNITS
 from vcb_jax.model import Bridge
@@ -128,7 +128,7 @@ class FitResult:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         files = [out / "fit.json", out / "fit.npz"]
-        files[0].write_text(json.dumps(self.to_dict(), indent=2))
+        io.write_json(files[0], self.to_dict())
         arrays = {f"path_{i}_{s.loss}": s.path for i, s in enumerate(self.stages)}
         arrays |= {f"history_{i}_{s.loss}": np.asarray(s.history) for i, s in enumerate(self.stages)}
         arrays |= {"theta": self.theta, "covariance": self.covariance,

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vcb_jax import batch
+from vcb_jax import batch, io
 from vcb_jax.batch import Matching
 from vcb_jax.montecarlo.plan import DEFAULT_TOLERANCE
 
@@ -126,7 +126,7 @@ class MCResult:
                             finite=self.finite, tolerance=np.float64(self.tolerance),
                             parameters=np.array(json.dumps(self.parameters)),
                             timings=np.array(json.dumps(self.timings)))
-        js.write_text(json.dumps(self.to_dict(), indent=2))
+        io.write_json(js, self.to_dict())
         return npz, js
 
 
@@ -171,8 +171,17 @@ def save_runs(path, results, name=None, values=None) -> Path:
 
 
 def load(path):
-    """Read results written by ``MCResult.save`` (one MCResult) or ``save_runs`` (a list)."""
-    with np.load(Path(path), allow_pickle=False) as z:
+    """Read results written by ``MCResult.save`` or ``save_runs``: one MCResult per run, so a
+    single run gives an MCResult and a sweep a list. ``path``: the .npz, or a folder holding
+    montecarlo.npz (what ``vcb montecarlo --out`` writes) or exactly one .npz."""
+    path = Path(path)
+    if path.is_dir():
+        found = [path / "montecarlo.npz"] if (path / "montecarlo.npz").is_file() else sorted(path.glob("*.npz"))
+        if len(found) != 1:
+            raise FileNotFoundError(f"{path}: {'no' if not found else 'more than one'} Monte-Carlo .npz "
+                                    "in this folder; give the file")
+        path = found[0]
+    with np.load(path, allow_pickle=False) as z:
         if "sweep_name" not in z:
             return MCResult(frequencies=z["frequencies"], fe_frequencies=z["fe_frequencies"],
                             matched=z["matched"], error=z["error"], success=z["success"],
@@ -180,11 +189,12 @@ def load(path):
                             parameters=json.loads(str(z["parameters"])),
                             timings=json.loads(str(z["timings"])))
         params, timings = json.loads(str(z["parameters"])), json.loads(str(z["timings"]))
-        return [MCResult(frequencies=z["frequencies"][i], fe_frequencies=z["fe_frequencies"][i],
+        runs = [MCResult(frequencies=z["frequencies"][i], fe_frequencies=z["fe_frequencies"][i],
                          matched=z["matched"][i], error=z["error"][i], success=z["success"][i],
                          finite=z["finite"][i], tolerance=float(z["tolerance"][i]),
                          parameters=params[i], timings=timings[i])
                 for i in range(z["frequencies"].shape[0])]
+        return runs[0] if len(runs) == 1 and not str(z["sweep_name"]) else runs
 
 
 def match_modes(frequencies, fe_frequencies, tolerance=DEFAULT_TOLERANCE) -> Matching:

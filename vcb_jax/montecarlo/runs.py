@@ -235,7 +235,7 @@ def _executables(plan: MCPlan, mesh, shared: batch.Inputs):
 
 def _run_chunks(plan: MCPlan, mesh, shared: batch.Inputs, fn, idfn, progress):
     """Every chunk through the executables: ((n_samples, n_modes) Hz, (n_samples,) finite)."""
-    from tqdm import tqdm
+    from tqdm.auto import tqdm
 
     n, chunk = plan.n_samples, plan.chunk
     freqs = np.full((plan.n_chunks * chunk, plan.n_modes), np.nan)

@@ -10,7 +10,6 @@ a JSON-ready dict of numbers (see ``result``) and writes its PNG figure(s) into 
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -18,6 +17,7 @@ from types import MappingProxyType
 
 import numpy as np
 
+from vcb_jax import io
 from vcb_jax.studies.engine import jsonable, limit_blas_threads
 
 __all__ = ["Study", "STUDIES", "study", "in_paper_order", "run_study", "result", "new_figure", "save_figure",
@@ -111,7 +111,7 @@ def run_study(name, out=None, *, quick=False, show_progress=True, blas_threads=1
     res["wall_s"] = time.perf_counter() - t0
     res = jsonable(res)
     if out is not None:
-        (out / f"{name}.json").write_text(json.dumps(res, indent=2))
+        io.write_json(out / f"{name}.json", res)
     return res
 
 

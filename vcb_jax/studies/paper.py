@@ -18,12 +18,12 @@ fewer sweep points and seeds) keep the whole set short; the full settings
 
 from __future__ import annotations
 
-import json
 import platform
 import time
 import traceback
 from pathlib import Path
 
+from vcb_jax import io
 from vcb_jax.studies import STUDIES, run_study, settings_for
 from vcb_jax.studies.engine import jsonable, progress
 from vcb_jax.studies.report import write_report
@@ -100,7 +100,7 @@ def run_paper(out, *, only=None, quick=False, show_progress=True, keep_going=Tru
                 machine=f"{platform.machine()} {platform.processor() or ''} "
                         f"{__import__('os').cpu_count()} CPU(s), Python {platform.python_version()}".strip())
     payload = jsonable(dict(meta=meta, studies=results))
-    (out / "results.json").write_text(json.dumps(payload, indent=2))
+    io.write_json(out / "results.json", payload)
     write_report(out, payload["studies"], meta=meta)
     payload["failed"] = [r["name"] for r in results if "error" in r]
     return payload
