@@ -73,6 +73,8 @@ def main(argv=None) -> int:
             print(f"bench_startup: run {i + 1} of {args.runs} ({'empty' if i == 0 else 'filled'} cache) ...",
                   file=sys.stderr, flush=True)
             runs.append(run_once(args.preset, cache, out))
+            if runs[-1]["cache_entries"] == 0:
+                raise SystemExit("bench_startup: the compilation cache stayed empty (see the command's warnings)")
     res = {"machine": machine(), "command": f"vcb identify --preset {args.preset} (figures included)",
            "cache": "one empty VCB_COMPILE_CACHE_DIR, filled by the first run", "runs": runs,
            "first_wall_s": runs[0]["wall_s"], "second_wall_s": runs[1]["wall_s"],

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from vcb_jax import cli, presets
-from vcb_jax.identification import files
 from vcb_jax.identification import identify as idf
 
 
@@ -136,8 +135,7 @@ def test_measured_csv_with_defects(record, tmp_path, capsys):
     assert abs(fc[0] / fe[0] - 1) < 0.01 and np.all(np.abs(fc[1:] / fe[1:] - 1) < 0.03)
     assert not (out / "spectra.png").exists()
     assert "order" in cap.out
-    run = files.load(out)  # the cleaned record (m/s^2) and its contact-point response
-    assert set(run.records) == {"vehicle_acc", "contact_acc"} and run.t.size == run.records["vehicle_acc"].size
+    assert not (out / "records.csv").exists()  # --no-figures: identify.json only
 
 
 def test_measured_long_gap_is_an_error(record, tmp_path, capsys):
@@ -155,6 +153,7 @@ def test_main_job_writes_the_records_and_spectra_it_identified(main_job):
     # identify.json's frequencies are reproduced from records.npz (so the files hold what was
     # identified), the CSVs equal the NPZs exactly (%.17g round-trips float64), and the
     # spectra sit on the identification's grid: df = 1 / (n_fft dt), n_fft = 2^k >= 4 n.
+    from vcb_jax.identification import files
     from vcb_jax.identification.spectrum import fft_length
 
     rc, out, _, _ = main_job

@@ -18,6 +18,7 @@ import pytest
 import vcb_jax as vcb
 from vcb_jax import cli, presets
 from vcb_jax.cli import config
+from vcb_jax.identification import files
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -67,9 +68,13 @@ def test_measured_example_csv(tmp_path):
     out = tmp_path / "out"
     argv = line.split()[1:]
     argv[argv.index("examples/jiubao_measured.csv")] = str(csv)
-    assert cli.main([*argv, "--no-figures", "--out", str(out)]) == 0
-    f = json.loads((out / "identify.json").read_text())["identified"]["vehicle_acc"]["frequencies_hz"]
-    assert _within_bounds(f, vcb.natural_frequencies(presets.jiubao().bridge, 4))
+    assert cli.main([*argv, "--out", str(out)]) == 0
+    run = files.load(out)
+    assert _within_bounds(run.frequencies["vehicle_acc"], vcb.natural_frequencies(presets.jiubao().bridge, 4))
+    # the cleaned record (offset removed, m/s^2) as it was identified: reproduced from records.npz
+    again = vcb.identify.identify_frequencies(run.records["vehicle_acc"], presets.jiubao().bridge.spans, None, 4,
+                                              dt=float(run.t[1] - run.t[0]), speed=10.0)
+    np.testing.assert_array_equal(np.asarray(again), run.frequencies["vehicle_acc"])
 
 
 def test_readme_python_api_snippet_runs(tmp_path, monkeypatch, capsys):

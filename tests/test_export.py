@@ -69,7 +69,7 @@ def test_to_xarray_without_xarray_names_the_extra(response, monkeypatch):
 
 def test_version_and_provenance(tmp_path):
     assert vcb.__version__ == provenance.package_version() and vcb.__version__[0].isdigit()
-    io.write_json(tmp_path / "a.json", {"x_m": 1.0})
+    io.write_json(tmp_path / "a.json", {"x_m": 1.0}, stamp=True)
     block = json.loads((tmp_path / "a.json").read_text())["provenance"]
     assert block["version"] == vcb.__version__
     assert block["created_utc"].endswith("Z")

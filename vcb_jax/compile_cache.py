@@ -9,6 +9,9 @@ only (never on ``import vcb_jax``: a library user chooses their own cache). Envi
   folder, e.g. ``~/.cache/vcb_jax/jax`` on Linux).
 
 A user who set ``jax_compilation_cache_dir`` (or ``JAX_COMPILATION_CACHE_DIR``) keeps theirs.
+The folder has no size limit (JAX's limit needs the ``filelock`` package, not a dependency);
+one scenario's executables (``vcb identify --preset jiubao``) take about 0.5 MB, and deleting
+the folder is always safe.
 """
 
 from __future__ import annotations
@@ -17,16 +20,13 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["enable", "cache_dir", "OPT_OUT", "DIR_VAR", "MIN_COMPILE_TIME_S", "MAX_SIZE_BYTES"]
+__all__ = ["enable", "cache_dir", "OPT_OUT", "DIR_VAR", "MIN_COMPILE_TIME_S"]
 
 OPT_OUT = "VCB_NO_COMPILE_CACHE"
 DIR_VAR = "VCB_COMPILE_CACHE_DIR"
 MIN_COMPILE_TIME_S = 0.0
 """Executables that compiled faster than this are not cached (s). 0: cache every one; a run
 compiles a few dozen small ones besides the crossing, and together they cost seconds."""
-MAX_SIZE_BYTES = 2**30
-"""Cache size limit (JAX evicts the least recently used entries beyond it); one scenario's
-executables (vcb identify --preset jiubao) take about 0.5 MB."""
 
 
 def cache_dir() -> Path:
@@ -63,5 +63,4 @@ def enable() -> Path | None:
     jax.config.update("jax_compilation_cache_dir", str(path))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_TIME_S)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    jax.config.update("jax_compilation_cache_max_size", MAX_SIZE_BYTES)
     return path

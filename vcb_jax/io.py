@@ -94,12 +94,13 @@ def write_text(path, text: str) -> Path:
     return atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
 
 
-def write_json(path, payload) -> Path:
-    """Write ``payload`` as indented JSON atomically (``jsonable`` for non-JSON types); a dict
-    without a ``"provenance"`` key gets one (``vcb_jax.provenance.provenance()``)."""
+def write_json(path, payload, *, stamp: bool = False) -> Path:
+    """Write ``payload`` as indented JSON atomically (``jsonable`` for non-JSON types). stamp:
+    a dict without a ``"provenance"`` key gets one (``vcb_jax.provenance.provenance()``); every
+    result the package writes is stamped."""
     from vcb_jax import provenance
 
-    if isinstance(payload, dict) and provenance.KEY not in payload:
+    if stamp and isinstance(payload, dict) and provenance.KEY not in payload:
         payload = {**payload, provenance.KEY: provenance.provenance()}
     return write_text(path, json.dumps(payload, indent=2, default=jsonable) + "\n")
 
@@ -180,7 +181,7 @@ class OutputFolder:
         return target
 
     def write_json(self, name: str, payload) -> str:
-        write_json(self.stage(name), payload)
+        write_json(self.stage(name), payload, stamp=True)
         return name
 
     def write_text(self, name: str, text: str) -> str:
@@ -192,7 +193,7 @@ class OutputFolder:
         return name
 
     def commit(self, payload: dict) -> list[Path]:
-        """Write the main JSON (``payload`` plus ``files``: every staged name and itself), move
+        """Write the main JSON (``payload`` plus ``files`` and ``provenance``: every staged name and itself), move
         every staged file into place, then remove the previous run's files that this run did not
         write; SIGINT/SIGTERM wait until it is done. Returns the final paths."""
         names = sorted(n for n in self._staged if n != self.main)

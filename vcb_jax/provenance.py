@@ -1,8 +1,8 @@
 """Where a result came from: package version, git commit, time, library versions, inputs, seeds.
 
 ``provenance()`` is the block every JSON the package writes carries under ``"provenance"``
-(``io.write_json`` adds it when the payload has none). It imports nothing of the package and
-never fails: a value it cannot find (no git, an uninstalled tree) is None.
+(``io.write_json(..., stamp=True)`` and ``io.OutputFolder`` add it when the payload has none).
+It imports nothing of the package and never fails: a value it cannot find (no git, an uninstalled tree) is None.
 
 Keys of JSON files name their unit as a suffix (``_hz``, ``_m``, ``_s``, ``_n``, ``_kg``,
 ``_n_per_m``, ...); the section's fields keep the dataclass names, whose units are ``UNITS``.

@@ -73,7 +73,7 @@ def scenario_from_args(args):
 
 def write_json(path: Path, payload) -> None:
     """Write ``payload`` as JSON atomically (``vcb_jax.io.write_json``)."""
-    io.write_json(path, payload)
+    io.write_json(path, payload, stamp=True)
 
 
 def _inputs(args) -> dict | None:

@@ -67,7 +67,8 @@ def register(sub):
                    "raised above the driving lines)")
     i.add_argument("--window", default="hann", choices=("hann", "hamming", "blackman", "rect"))
     i.add_argument("--pad", type=int, default=4, help="zero-padding factor (default 4)")
-    i.add_argument("--no-figures", action="store_true", help="write identify.json only")
+    i.add_argument("--no-figures", action="store_true", help="write identify.json only (no figures, "
+                   "records or spectra)")
     m = p.add_argument_group("measured record")
     m.add_argument("--measured", default=None, metavar="FILE.csv",
                    help="CSV of time (s) and vertical body acceleration")
@@ -266,8 +267,6 @@ def run_simulated(args, out) -> int:
     ca = np.asarray(idf.contact_acceleration(va, dt, vehicle.mass, vehicle.stiffness, vehicle.damping,
                                              lowpass_hz=2 * settings.f_max))
     timings["identify_s"] = time.perf_counter() - t0
-    write_records(out, np.asarray(res.t), {"vehicle_acc": va, "contact_acc": ca, "bridge_acc": ba}, idents,
-                  source=scenario.name)
     n_fe = max(nm, 4)
     fe = np.asarray(natural_frequencies(bridge, n_fe))
 
@@ -298,8 +297,10 @@ def run_simulated(args, out) -> int:
         rows.append(r)
 
     if not args.no_figures:
-        _progress("writing figures")
+        _progress("writing the records, spectra and figures")
         t0 = time.perf_counter()
+        write_records(out, np.asarray(res.t), {"vehicle_acc": va, "contact_acc": ca, "bridge_acc": ba}, idents,
+                      source=scenario.name)
         from vcb_jax.plotting import plots
 
         t = np.asarray(res.t)
@@ -454,10 +455,10 @@ def run_measured(args, out) -> int:
     records = {"vehicle_acc": rec.acc} | ({} if vehicle is None else {"contact_acc": np.asarray(
         idf.contact_acceleration(rec.acc, rec.dt, vehicle.mass, vehicle.stiffness, vehicle.damping,
                                  lowpass_hz=2 * settings.f_max))})
-    write_records(out, rec.t, records, idents, source=str(rec.source))
     if not args.no_figures:
         from vcb_jax.plotting import plots
 
+        write_records(out, rec.t, records, idents, source=str(rec.source))
         series = [("body acc. (cleaned)", rec.acc, "m/s²")]
         if vehicle is not None:
             series.append(("contact-point acc.", records["contact_acc"], "m/s²"))

@@ -128,7 +128,7 @@ class FitResult:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         files = [out / "fit.json", out / "fit.npz"]
-        io.write_json(files[0], self.to_dict())
+        io.write_json(files[0], self.to_dict(), stamp=True)
         arrays = {f"path_{i}_{s.loss}": s.path for i, s in enumerate(self.stages)}
         arrays |= {f"history_{i}_{s.loss}": np.asarray(s.history) for i, s in enumerate(self.stages)}
         arrays |= {"theta": self.theta, "covariance": self.covariance,

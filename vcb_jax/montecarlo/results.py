@@ -126,7 +126,7 @@ class MCResult:
                             finite=self.finite, tolerance=np.float64(self.tolerance),
                             parameters=np.array(json.dumps(self.parameters)),
                             timings=np.array(json.dumps(self.timings)))
-        io.write_json(js, self.to_dict())
+        io.write_json(js, self.to_dict(), stamp=True)
         return npz, js
 
 

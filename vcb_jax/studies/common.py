@@ -111,7 +111,7 @@ def run_study(name, out=None, *, quick=False, show_progress=True, blas_threads=1
     res["wall_s"] = time.perf_counter() - t0
     res = jsonable(res)
     if out is not None:
-        io.write_json(out / f"{name}.json", res)
+        io.write_json(out / f"{name}.json", res, stamp=True)
     return res
 
 

@@ -100,7 +100,7 @@ def run_paper(out, *, only=None, quick=False, show_progress=True, keep_going=Tru
                 machine=f"{platform.machine()} {platform.processor() or ''} "
                         f"{__import__('os').cpu_count()} CPU(s), Python {platform.python_version()}".strip())
     payload = jsonable(dict(meta=meta, studies=results))
-    io.write_json(out / "results.json", payload)
+    io.write_json(out / "results.json", payload, stamp=True)
     write_report(out, payload["studies"], meta=meta)
     payload["failed"] = [r["name"] for r in results if "error" in r]
     return payload
