@@ -1,6 +1,7 @@
 """The persistent compilation cache of the ``vcb`` command (vcb_jax.compile_cache)."""
 
 import os
+import pathlib
 import subprocess
 import sys
 
@@ -9,12 +10,13 @@ import jax
 import vcb_jax  # noqa: F401
 from vcb_jax import cli, compile_cache
 
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 PROBE = ("from vcb_jax import compile_cache; import jax; print(compile_cache.enable()); "
          "jax.jit(lambda x: x * 2.0 + 1.0)(3.0).block_until_ready()")
 
 
 def _run(env):
-    env = {**os.environ, "PYTHONPATH": os.getcwd(), **env}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), **env}
     return subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, timeout=120)
 
 

@@ -2,6 +2,8 @@
 
 import dataclasses
 import json
+import os
+import pathlib
 import subprocess
 import sys
 
@@ -90,8 +92,9 @@ def test_provenance_without_git(monkeypatch):
 
 
 def test_cli_version():
+    env = {**os.environ, "PYTHONPATH": str(pathlib.Path(__file__).resolve().parents[1])}
     run = subprocess.run([sys.executable, "-m", "vcb_jax", "--version"], capture_output=True, text=True,
-                         timeout=120)
+                         timeout=120, env=env)
     assert run.returncode == 0 and run.stdout.strip() == f"vcb {vcb.__version__}"
 
 
