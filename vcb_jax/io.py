@@ -12,6 +12,8 @@ leaves a truncated file where a complete one was. ``OutputFolder`` adds what a c
 * the main JSON lists the files the run owns (``files``, relative names): a rerun removes the
   files of the previous run's list that it did not write again (no stale figures), and never
   touches a file it does not own.
+
+It imports nothing of the package but ``provenance`` (which imports nothing of it).
 """
 
 from __future__ import annotations
@@ -92,8 +94,14 @@ def write_text(path, text: str) -> Path:
     return atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
 
 
-def write_json(path, payload) -> Path:
-    """Write ``payload`` as indented JSON atomically (``jsonable`` for non-JSON types)."""
+def write_json(path, payload, *, stamp: bool = False) -> Path:
+    """Write ``payload`` as indented JSON atomically (``jsonable`` for non-JSON types). stamp:
+    a dict without a ``"provenance"`` key gets one (``vcb_jax.provenance.provenance()``); every
+    result the package writes is stamped."""
+    from vcb_jax import provenance
+
+    if stamp and isinstance(payload, dict) and provenance.KEY not in payload:
+        payload = {**payload, provenance.KEY: provenance.provenance()}
     return write_text(path, json.dumps(payload, indent=2, default=jsonable) + "\n")
 
 
@@ -173,7 +181,7 @@ class OutputFolder:
         return target
 
     def write_json(self, name: str, payload) -> str:
-        write_json(self.stage(name), payload)
+        write_json(self.stage(name), payload, stamp=True)
         return name
 
     def write_text(self, name: str, text: str) -> str:
@@ -185,7 +193,7 @@ class OutputFolder:
         return name
 
     def commit(self, payload: dict) -> list[Path]:
-        """Write the main JSON (``payload`` plus ``files``: every staged name and itself), move
+        """Write the main JSON (``payload`` plus ``files`` and ``provenance``: every staged name and itself), move
         every staged file into place, then remove the previous run's files that this run did not
         write; SIGINT/SIGTERM wait until it is done. Returns the final paths."""
         names = sorted(n for n in self._staged if n != self.main)

@@ -8,8 +8,9 @@ probe, and printed beside the FE free-vibration frequencies and the paper's Tabl
 Measured: ``--measured FILE.csv --speed V --spans 55,85,...`` identifies a recorded body
 acceleration (cleaned by ``vcb_jax.identification.measured``) the same way.
 
-Writes to --out: identify.json (every number and the parameters that made it) and PNG
-figures (time histories, spectra with the picked peaks and pairs, mode shapes).
+Writes to --out: identify.json (every number and the parameters that made it), the records
+and spectra identified (``identification.files``: CSV and NPZ) and PNG figures (time
+histories, spectra with the picked peaks and pairs, mode shapes).
 """
 
 from __future__ import annotations
@@ -23,13 +24,13 @@ import time
 import numpy as np
 
 from vcb_jax.cli import UsageError, add_scenario_options, output_folder, scenario_from_args
+from vcb_jax.identification.files import RECORD_FILES, write_records
 
 # Errors vs the field test as the seed paper prints them (Table 1; docs/theory.md §7), %: FE free,
 # FE forced (vehicle). Used when the scenario's paper record has no "table1_errors".
 PAPER_TABLE1_ERRORS = {"jiubao": {1: (1.06, 0.72), 2: (7.93, 7.61), 3: (9.12, 8.14), 4: (3.55, 3.77)}}
 
-SIGNAL_LABELS = {"vehicle_acc": "FE forced (vehicle)", "contact_acc": "contact point",
-                 "bridge_acc": "FE forced (bridge)"}
+SIGNAL_LABELS = dict(vehicle_acc="FE forced (vehicle)", contact_acc="contact point", bridge_acc="FE forced (bridge)")
 
 
 def register(sub):
@@ -67,7 +68,8 @@ def register(sub):
                    "raised above the driving lines)")
     i.add_argument("--window", default="hann", choices=("hann", "hamming", "blackman", "rect"))
     i.add_argument("--pad", type=int, default=4, help="zero-padding factor (default 4)")
-    i.add_argument("--no-figures", action="store_true", help="write identify.json only")
+    i.add_argument("--no-figures", action="store_true", help="write identify.json only (no figures, "
+                   "records or spectra)")
     m = p.add_argument_group("measured record")
     m.add_argument("--measured", default=None, metavar="FILE.csv",
                    help="CSV of time (s) and vertical body acceleration")
@@ -138,7 +140,8 @@ FIGURES = ("time_histories.png", "spectra.png", "mode_shapes.png")
 def run(args) -> int:
     if args.n_modes < 1:
         raise UsageError(f"--n-modes = {args.n_modes} is out of range; allowed: >= 1")
-    with output_folder(args, "identify.json", inputs=(args.config, args.measured), writes=FIGURES) as out:
+    inputs = (args.config, args.measured)
+    with output_folder(args, "identify.json", inputs=inputs, writes=FIGURES + RECORD_FILES) as out:
         if args.measured is not None:
             return run_measured(args, out)
         return run_simulated(args, out)
@@ -297,8 +300,10 @@ def run_simulated(args, out) -> int:
         rows.append(r)
 
     if not args.no_figures:
-        _progress("writing figures")
+        _progress("writing the records, spectra and figures")
         t0 = time.perf_counter()
+        write_records(out, np.asarray(res.t), {"vehicle_acc": va, "contact_acc": ca, "bridge_acc": ba}, idents,
+                      source=scenario.name)
         from vcb_jax.plotting import plots
 
         t = np.asarray(res.t)
@@ -458,14 +463,16 @@ def run_measured(args, out) -> int:
             f = float(np.asarray(idents[s].frequencies)[k])
             r[s + "_hz"] = f if np.isfinite(f) else None
         rows.append(r)
+    records = {"vehicle_acc": rec.acc} | ({} if vehicle is None else {"contact_acc": np.asarray(
+        idf.contact_acceleration(rec.acc, rec.dt, vehicle.mass, vehicle.stiffness, vehicle.damping,
+                                 lowpass_hz=2 * settings.f_max))})
     if not args.no_figures:
         from vcb_jax.plotting import plots
 
+        write_records(out, rec.t, records, idents, source=str(rec.source))
         series = [("body acc. (cleaned)", rec.acc, "m/s²")]
         if vehicle is not None:
-            ca = np.asarray(idf.contact_acceleration(rec.acc, rec.dt, vehicle.mass, vehicle.stiffness,
-                                                     vehicle.damping, lowpass_hz=2 * settings.f_max))
-            series.append(("contact-point acc.", ca, "m/s²"))
+            series.append(("contact-point acc.", records["contact_acc"], "m/s²"))
         out.save_figure(plots.time_histories(rec.t, series, title=f"measured: {rec.source}"),
                         "time_histories.png")
         panels = [(SIGNAL_LABELS[s] if s != "vehicle_acc" else "vehicle (measured)", idents[s], "m/s²")
