@@ -17,7 +17,7 @@ import sys
 import tomllib
 from pathlib import Path
 
-from vcb_jax import io
+from vcb_jax import io, sizing
 
 COMMANDS = ("modes", "simulate", "identify", "paper", "fit", "montecarlo")
 
@@ -47,7 +47,16 @@ def add_scenario_options(p: argparse.ArgumentParser, *, default_preset: str | No
     g.add_argument("--config", type=Path, default=None, help="TOML scenario file")
     p.add_argument("--out", type=Path, default=Path("vcb-out"), help="output folder (default ./vcb-out)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
+    add_memory_budget(p)
     p.set_defaults(default_preset=default_preset)
+
+
+def add_memory_budget(p: argparse.ArgumentParser):
+    """--memory-budget GB: the memory a run may plan (``vcb_jax.sizing``)."""
+    p.add_argument("--memory-budget", type=float, default=None, metavar="GB",
+                   help="refuse runs estimated to need more memory than this, GB (default: half "
+                        "of this machine's physical memory, or $VCB_MEMORY_BUDGET_GB); a run "
+                        "over it exits 2 before any work, stating the estimate")
 
 
 def scenario_from_args(args):
@@ -101,6 +110,11 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     try:
+        if getattr(args, "memory_budget", None) is not None:
+            try:
+                sizing.set_memory_budget(args.memory_budget)
+            except ValueError as exc:
+                raise UsageError(f"--memory-budget: {exc}") from None
         return int(args.func(args) or 0)
     except (UsageError, ValueError) as exc:
         print(f"vcb {args.command}: error: {exc}", file=sys.stderr)
@@ -109,6 +123,8 @@ def main(argv=None) -> int:
         print(f"vcb {args.command}: interrupted (SIGINT); the output folder keeps its previous "
               "complete run", file=sys.stderr)
         return EXIT_INTERRUPTED[signal.SIGINT]
+    finally:
+        sizing.set_memory_budget(None)  # an in-process call leaves the default behind
 
 
 def _exit_now(signum, frame):

@@ -173,9 +173,11 @@ def run_simulated(args, out) -> int:
     (options, crossing, disturbances, identification, report) that the library does not have yet."""
     import jax
 
-    from vcb_jax.crossing.simulate import exit_time, n_steps_for, simulate
+    from vcb_jax.crossing.simulate import check_steps, exit_time, n_steps_for, simulate
+    from vcb_jax.fe.assembly import mesh
     from vcb_jax.fe.modal import mode_shapes, natural_frequencies
     from vcb_jax.identification import identify as idf
+    from vcb_jax.identification.spectrum import fft_length
 
     t_start = time.perf_counter()
     timings = {}
@@ -203,6 +205,10 @@ def run_simulated(args, out) -> int:
         t_end = exit_time(bridge.length, speed, float(vehicle.acceleration))
     n_t = n_steps_for(t_end, dt)
     basis = args.basis_modes if args.basis_modes is not None else sim_cfg.get("n_modes")
+    n_free = mesh(bridge).n_free
+    check_steps(n_t, dt, t_end, n_modes=n_free if basis is None else int(basis), n_dof=n_free,
+                n_probes=max(len(scenario.probes), 1),
+                spectrum_points=fft_length(n_t, settings.pad, settings.n_fft), what="vcb identify")
     integrator = sim_cfg.get("integrator", "wilson")
     theta = float(sim_cfg.get("theta", 1.4))
     probes = tuple(float(p) for p in scenario.probes)

@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from vcb_jax.cli import UsageError
+from vcb_jax.cli import UsageError, add_memory_budget
 
 
 def register(sub):
@@ -23,6 +23,7 @@ def register(sub):
     p.add_argument("--list", action="store_true", help="list the studies and groups, run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="print results.json to stdout")
+    add_memory_budget(p)
     p.set_defaults(func=run)
 
 

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vcb_jax import sizing
 from vcb_jax.crossing.adjoint import scan_adjoint, scan_autodiff
 from vcb_jax.crossing.contact import ContactModel, contact_model, contact_shapes, probe_shapes, profile_at
 from vcb_jax.crossing.kernel import GRAVITY, KernelParams, Layout, SchemeRows, default_block
@@ -37,7 +38,7 @@ from vcb_jax.fe.modal import check_prestress
 from vcb_jax.model import Bridge, Profile, Vehicle, concrete_float
 
 __all__ = ["simulate", "Response", "ContactModel", "contact_model", "crossing", "n_steps_for",
-           "exit_time", "default_block", "GRAVITY", "cache_info", "clear_cache"]
+           "exit_time", "default_block", "GRAVITY", "cache_info", "clear_cache", "check_steps"]
 
 
 @jax.tree_util.register_dataclass
@@ -218,6 +219,18 @@ def _concrete_key(bridge: Bridge):
     return treedef, tuple((a.tobytes(), a.shape) for a in arrs)
 
 
+def check_steps(n_steps: int, dt: float, t_end: float, *, n_modes: int, n_dof: int, n_probes: int = 1,
+                batch: int = 1, spectrum_points: int = 0, what: str = "the crossing"):
+    """Raise ValueError (``sizing.MemoryBudgetError``) when a crossing of ``n_steps`` samples
+    (dt s over t_end s; ``batch`` at once, each record's spectrum ``spectrum_points`` long)
+    would exceed the memory budget (``vcb_jax.sizing``); returns the estimate."""
+    est = sizing.estimate(n_steps=n_steps, n_modes=n_modes, n_dof=n_dof, n_probes=n_probes, batch=batch,
+                          spectrum_points=spectrum_points)
+    return sizing.require(est, what, hint=f"{n_steps} time steps of dt = {dt:g} s over t_end = {t_end:g} s"
+                          + (f", {batch} at once" if batch > 1 else "")
+                          + ": a larger dt, a shorter record (a higher speed) or a smaller batch lowers it")
+
+
 def _require_finite(name, value):
     arr = np.asarray(value, dtype=float)
     if not np.all(np.isfinite(arr)):
@@ -262,6 +275,8 @@ def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None 
 
     Returns:
         Response.
+    Raises:
+        ValueError: a bad argument (named), or a run over the memory budget (``check_steps``).
     """
     dtf = concrete_float(dt)
     if dtf is not None and not (math.isfinite(dtf) and dtf > 0):
@@ -323,6 +338,8 @@ def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None 
         if concrete_float(leaf) is not None and not math.isfinite(concrete_float(leaf)):
             raise ValueError("bridge and vehicle parameters must be finite")
     n_modes = None if n_modes is None or n_modes == n_free else int(n_modes)
+    check_steps(n_t, dtf, tef, n_modes=n_free if n_modes is None else n_modes, n_dof=n_free,
+                n_probes=probes_arr.size)
     key = _concrete_key(bridge)
     if key is not None:  # the modal model of this bridge is computed once and kept
         cm = _prepared(*key, n_modes, bool(correction))

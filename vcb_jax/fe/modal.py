@@ -13,11 +13,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vcb_jax import sizing
 from vcb_jax.fe.assembly import condense, locate, mesh
 from vcb_jax.model import Bridge, concrete_float
 
 __all__ = ["natural_frequencies", "natural_frequencies_jit", "buckling_load", "mode_shapes", "ModeShapes", "Modes",
-           "modes", "check_prestress", "static_deflection"]
+           "modes", "check_prestress", "check_size", "static_deflection"]
 
 
 def _generalized_eigh(A, B):
@@ -75,8 +76,19 @@ def buckling_load(bridge: Bridge):
     return _buckling(bridge)
 
 
+def check_size(bridge: Bridge) -> None:
+    """Raise ValueError (``sizing.MemoryBudgetError``) when the dense modal analysis of the
+    bridge (n_free^2 matrices) would exceed the memory budget (``vcb_jax.sizing``)."""
+    ms = mesh(bridge)
+    sizing.require(sizing.estimate(n_dof=ms.n_free), "the modal analysis",
+                   hint=f"{ms.n_free} degrees of freedom from Bridge.elements_per_span = "
+                        f"{bridge.elements_per_span}: fewer elements lower it")
+
+
 def check_prestress(bridge: Bridge) -> None:
-    """Raise ValueError when a concrete prestress reaches the buckling load."""
+    """Raise ValueError when the modal analysis would not fit the memory budget
+    (``check_size``) or a concrete prestress reaches the buckling load."""
+    check_size(bridge)
     p = concrete_float(bridge.prestress)
     if p is None or p == 0.0:
         return

@@ -15,7 +15,7 @@ import math
 import jax
 import numpy as np
 
-from vcb_jax import batch
+from vcb_jax import batch, sizing
 from vcb_jax.crossing.simulate import exit_time, n_steps_for
 from vcb_jax.fe.assembly import mesh as fe_mesh
 from vcb_jax.fe.modal import check_prestress
@@ -231,6 +231,21 @@ def _chunks(n, batch_size, n_dev):
     return n_chunks, -(-per_chunk // n_dev) * n_dev
 
 
+def _check_size(n_t, dt, t_end, n_modes, n_free, chunk, length, rough, st_id):
+    """Refuse (``sizing.MemoryBudgetError``) a chunk of crossings, roads and spectra that
+    would exceed the memory budget, before any of it is computed."""
+    from vcb_jax.identification.spectrum import fft_length
+
+    est = sizing.estimate(n_steps=n_t, n_modes=n_modes, n_dof=n_free, batch=chunk,
+                          profile_points=0 if rough is None else profile_grid(length, rough[2], rough[0][1])[0],
+                          n_harmonics=0 if rough is None else rough[1],
+                          road_method="fft" if rough is None else rough[3],
+                          spectrum_points=fft_length(n_t, st_id.pad, st_id.n_fft))
+    sizing.require(est, f"a chunk of {chunk} crossings", hint=f"{n_t} time steps of dt = {dt:g} s over "
+                   f"t_end = {t_end:g} s each: a higher speed, a smaller batch_size (--batch-size) "
+                   "or fewer harmonics lower it")
+
+
 def prepare(scenario, *, n_samples, grade, coefficients, speed, interference_dbw, snr_db,
             seed, batch_size, n_modes, tolerance, basis_modes, correction, band, n_harmonics,
             dx, roughness_method, signal, settings, identify_in_batch, devices) -> MCPlan:
@@ -267,6 +282,8 @@ def prepare(scenario, *, n_samples, grade, coefficients, speed, interference_dbw
     t_end, n_t, length, spans = _record(sc, vehicle, dt)
     devs = tuple(batch.make_mesh(devices).devices.flat)
     n_chunks, chunk = _chunks(n, batch_size, len(devs))
+    _check_size(n_t, dt, t_end, n_free if basis_modes is None else basis_modes, n_free, chunk, length,
+                rough, st_id)
     ident = batch.Identify(spans=spans, n_modes=nm, settings=st_id, source=_SOURCE[signal])
     kernel = batch.Plan(n_steps=n_t, batched=("key",), dt=dt,
                         road=None if rough is None else batch.RoadDraw(length, *rough),

@@ -71,6 +71,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vcb_jax import sizing
 from vcb_jax.model import Profile, concrete_float
 
 __all__ = ["iso8608", "harmonics", "variance", "psd", "reference_psd", "COEFFICIENTS", "N0",
@@ -430,13 +431,18 @@ def iso8608(key, grade, length, *, coefficients="iso", band=(0.01, 5.0), n_harmo
     Raises:
         ValueError: naming the argument, its value and the allowed range: unknown grade or
             coefficients, band not 0 < n_min < n_max, dx > 1/(2 n_max), length <= 0,
-            n_harmonics < 1, non-concrete length/dx/start/band, unknown method.
+            n_harmonics < 1, non-concrete length/dx/start/band, unknown method; or a
+            profile over the memory budget (``vcb_jax.sizing``).
     """
     check_method(method)
     g0 = reference_psd(grade, coefficients)
     n_min, n_max = check_band(band)
     n_h = _check_harmonics(n_harmonics)
     n_points, h = profile_grid(length, dx, n_max)
+    sizing.require(sizing.estimate(profile_points=n_points, n_harmonics=n_h, road_method=method),
+                   "the road profile", hint=f"{n_points} points of dx = {h:g} m"
+                   + (f" x n_harmonics = {n_h}" if method == "harmonic" else "")
+                   + ": fewer harmonics, a larger dx or the fft method lower it")
     x0 = concrete_float(start)
     if x0 is None or not math.isfinite(x0):
         raise ValueError(f"start = {start!r} is out of range; allowed: a concrete finite "
