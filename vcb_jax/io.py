@@ -26,7 +26,8 @@ import threading
 from collections.abc import Iterable
 from pathlib import Path
 
-__all__ = ["jsonable", "atomic_write", "write_json", "write_text", "OutputFolder", "OutputError",
+__all__ = ["jsonable", "atomic_write", "write_json", "write_text", "write_npz", "write_csv",
+           "OutputFolder", "OutputError",
            "deferred_signals", "discard_unfinished"]
 
 STAGING_PREFIX = ".vcb-staging-"
@@ -97,6 +98,27 @@ def write_json(path, payload) -> Path:
     return write_text(path, json.dumps(payload, indent=2, default=jsonable) + "\n")
 
 
+def write_npz(path, arrays: dict, *, compressed: bool = True) -> Path:
+    """Write ``arrays`` (name -> array) as an NPZ archive atomically (through an open file,
+    so NumPy does not append ``.npz`` to the temporary name)."""
+    import numpy as np
+
+    def write(tmp):
+        with open(tmp, "wb") as f:
+            (np.savez_compressed if compressed else np.savez)(f, **arrays)
+
+    return atomic_write(path, write)
+
+
+def write_csv(path, columns, header: str) -> Path:
+    """Write the 2-D array ``columns`` as comma-separated text under the one-line ``header``
+    atomically."""
+    import numpy as np
+
+    return atomic_write(path, lambda tmp: np.savetxt(tmp, columns, delimiter=",", header=header,
+                                                     comments=""))
+
+
 @contextlib.contextmanager
 def deferred_signals(signums=(signal.SIGINT, signal.SIGTERM)):
     """Hold back ``signums`` inside the block and deliver them after it (main thread only;
@@ -123,7 +145,9 @@ class OutputFolder:
         main: the run's main JSON, relative to ``path`` (e.g. "identify.json"); its ``files``
             list is the manifest of what the run owns.
         inputs: files the run reads; refused when one lies at a path the run may write.
-        writes: the relative names the run may write (checked against ``inputs`` up front).
+        writes: the relative names the run may write (checked against ``inputs`` up front, and
+            refused when a file that the previous run did not own lies there: a run never
+            replaces a file it does not own).
 
     Raises OutputError (a ValueError) when the folder cannot be used; nothing is written then.
     """
@@ -142,7 +166,13 @@ class OutputFolder:
             if f is not None and Path(f).resolve() in outputs:
                 raise OutputError(f"--out {p}: the input {f} lies at a path this run writes; "
                                   "choose another --out")
+        owned = set(self.previous_files())
+        for name in writes:
+            if name not in owned and (p / name).exists():
+                raise OutputError(f"--out {p}: {p / name} exists and is not a file of a previous run "
+                                  f"(not listed in {main}); move it or choose another --out")
         self._staged: dict[str, Path] = {}
+        self._kept: set[str] = set()
         self._staging: Path | None = None
 
     def previous_files(self) -> list[str]:
@@ -161,35 +191,57 @@ class OutputFolder:
                 names.append(str(name))
         return names
 
-    def stage(self, name: str) -> Path:
-        """A path in the staging folder for the output ``name`` (relative to the folder)."""
+    def staging_folder(self) -> Path:
+        """The hidden folder this run's files are written into before ``commit`` (created on
+        first use); a file a library call writes there is part of the run (``commit``)."""
         if self._staging is None:
             self.path.mkdir(parents=True, exist_ok=True)
             self._staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=self.path))
             _UNFINISHED.add(self._staging)
-        target = self._staging / name
+        return self._staging
+
+    def keep(self, name: str) -> bool:
+        """Keep the previous run's file ``name`` as part of this run (listed in the manifest,
+        not rewritten, not removed as stale); False (nothing kept) when it is not there."""
+        if not (self.path / name).is_file():
+            return False
+        self._kept.add(name)
+        return True
+
+    def stage(self, name: str) -> Path:
+        """A path in the staging folder for the output ``name`` (relative to the folder)."""
+        target = self.staging_folder() / name
         target.parent.mkdir(parents=True, exist_ok=True)
         self._staged[name] = target
         return target
 
     def write_json(self, name: str, payload) -> str:
+        """Stage ``payload`` as the JSON file ``name``; returns the name."""
         write_json(self.stage(name), payload)
         return name
 
     def write_text(self, name: str, text: str) -> str:
+        """Stage ``text`` as the file ``name``; returns the name."""
         write_text(self.stage(name), text)
         return name
 
     def save_figure(self, fig, name: str, dpi: int = 110) -> str:
+        """Stage the matplotlib figure ``fig`` as the PNG ``name``; returns the name."""
         fig.savefig(self.stage(name), dpi=dpi)
         return name
 
     def commit(self, payload: dict) -> list[Path]:
-        """Write the main JSON (``payload`` plus ``files``: every staged name and itself), move
-        every staged file into place, then remove the previous run's files that this run did not
-        write; SIGINT/SIGTERM wait until it is done. Returns the final paths."""
+        """Write the main JSON (``payload`` plus ``files``: every staged and kept name and
+        itself), move every staged file into place, then remove the previous run's files that
+        this run neither wrote nor kept; SIGINT/SIGTERM wait until it is done. Returns the
+        final paths."""
+        if self._staging is not None:  # files written into the staging folder directly
+            for f in self._staging.rglob("*"):
+                if f.is_file():
+                    self._staged.setdefault(f.relative_to(self._staging).as_posix(), f)
         names = sorted(n for n in self._staged if n != self.main)
-        payload = dict(payload, files=[*names, self.main])
+        kept = sorted(self._kept - set(names) - {self.main})
+        payload = dict(payload, files=[*sorted(names + kept), self.main])
         self.write_json(self.main, payload)
         stale = set(self.previous_files()) - set(payload["files"])
         with deferred_signals():
@@ -211,6 +263,7 @@ class OutputFolder:
             _UNFINISHED.discard(self._staging)
             self._staging = None
         self._staged = {}
+        self._kept = set()
 
     def __enter__(self):
         return self

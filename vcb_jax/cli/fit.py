@@ -10,8 +10,14 @@ Synthetic (no ``--measured``): the scenario's bridge with ``--truth-ks-mpa`` and
 and fitted from the design model; the record is written to ``record.csv`` so that it can be
 fed back with ``--measured``.
 
-Writes to --out: fit.json (every number and the parameters that made it), fit.npz (paths,
-histories, spectra), fit_spectrum.csv and PNG figures (spectra, loss history).
+Writes to --out: fit.json (every number and the parameters that made it, and ``files``: what
+the run owns), fit.npz (paths, histories, spectra), fit_spectrum.csv and PNG figures (spectra,
+loss history), all at once when the fit is done; a rerun replaces them as a whole, and a file
+the run does not own (a record.csv of the user's) is never overwritten: the run is refused
+before any work.
+
+Exit status: 0 converged, 2 bad input, 3 the optimiser did not converge (results written,
+``converged`` false in fit.json).
 """
 
 from __future__ import annotations
@@ -24,7 +30,14 @@ import warnings
 
 import numpy as np
 
-from vcb_jax.cli import UsageError, add_scenario_options, scenario_from_args, write_json
+from vcb_jax import io
+from vcb_jax.cli import UsageError, add_scenario_options, output_folder, scenario_from_args
+
+EXIT_NOT_CONVERGED = 3
+"""Exit status of a fit whose optimiser did not converge (its results are still written)."""
+
+FILES = ("fit.npz", "fit_spectrum.csv", "fit_spectra.png", "fit_history.png")
+"""The files a fit writes beside fit.json (a synthetic record adds record.csv)."""
 
 
 def register(sub):
@@ -32,7 +45,9 @@ def register(sub):
         "fit", help="estimate slip modulus / prestress from a vehicle record (inverse fit)",
         description="Fit the slip modulus ks and/or the prestress of the scenario's bridge to a "
                     "vehicle acceleration record (measured CSV or synthetic): coarse frequency "
-                    "fit, then spectral refinement through the differentiable crossing.")
+                    "fit, then spectral refinement through the differentiable crossing.",
+        epilog=f"exit status: 0 converged; 2 bad input (nothing run); {EXIT_NOT_CONVERGED} the "
+               "optimiser did not converge (the results are written, converged false in fit.json)")
     add_scenario_options(p)
     f = p.add_argument_group("fit")
     f.add_argument("--params", default="ks,prestress",
@@ -108,11 +123,7 @@ def _road(grade, coefficients):
 
 
 def run(args) -> int:
-    """``vcb fit``: the record (measured, or simulated from the scenario), the fit, the report.
-    Long because it builds the synthetic record and the report inline, beside the call."""
-    from vcb_jax.inverse import fit as F
-    from vcb_jax.model import Vehicle
-
+    """``vcb fit``: the options and the --out folder checked, then ``_fit``."""
     t_start = time.perf_counter()
     params = _params(args.params)
     if args.blas_threads < 0:
@@ -129,6 +140,19 @@ def run(args) -> int:
     if args.basis_modes < 0:
         raise UsageError(f"--basis-modes = {args.basis_modes} is out of range; allowed: 0 (all) or >= 1")
     scenario, _ = scenario_from_args(args)
+    synthetic = args.measured is None
+    out = output_folder(args, "fit.json", inputs=(args.config, args.measured),
+                        writes=FILES + (("record.csv",) if synthetic else ()))
+    with out:
+        return _fit(args, params, scenario, out, t_start)
+
+
+def _fit(args, params, scenario, out, t_start) -> int:
+    """The record (measured or synthetic), the fit and the report into the checked ``out``.
+    Long because it builds the synthetic record and the report inline, beside the call."""
+    from vcb_jax.inverse import fit as F
+    from vcb_jax.model import Vehicle
+
     design = scenario.bridge
     if args.design_ks_mpa is not None:
         design = design.replace(section=design.section.replace(ks=args.design_ks_mpa * 1e6))
@@ -139,7 +163,6 @@ def run(args) -> int:
                                                     damping=float(v0.damping), speed=args.speed)
     road = _road(args.roughness, args.coefficients)
     log = (lambda msg: None) if args.quiet else (lambda msg: print(f"vcb fit: {msg}", file=sys.stderr, flush=True))
-    out = args.out
     record_info = {}
     truth = None
     if args.measured is not None:
@@ -176,10 +199,8 @@ def run(args) -> int:
             f"{f', SNR {args.snr_db:g} dB' if args.snr_db is not None else ''})")
         t, acc = F.synthetic_record(truth, vehicle, float(scenario.dt), snr_db=args.snr_db, roughness=grade,
                                     seed=int(args.seed))
-        out.mkdir(parents=True, exist_ok=True)
-        np.savetxt(out / "record.csv", np.column_stack([t, acc]), delimiter=",", header="t_s,acc_m_s2",
-                   comments="")
-        record_info = {"synthetic": True, "record_csv": str(out / "record.csv"), "n_samples": int(acc.size),
+        io.write_csv(out.stage("record.csv"), np.column_stack([t, acc]), "t_s,acc_m_s2")
+        record_info = {"synthetic": True, "record_csv": "record.csv", "n_samples": int(acc.size),
                        "dt_s": float(scenario.dt), "truth": {"ks_n_per_m2": float(truth.section.ks),
                                                              "prestress_n": float(truth.prestress)},
                        "snr_db": args.snr_db, "grade": None if grade is None else list(grade),
@@ -195,27 +216,29 @@ def run(args) -> int:
         if issubclass(w.category, F.IdentifiabilityWarning):
             notes.append(str(w.message))
             print(f"vcb fit: warning: {w.message}", file=sys.stderr)
-    files = res.save(out)
+    res.save(out)
     if not args.no_figures:
         if res.spectrum is not None:
-            fig = F.figure_spectra(res, title=f"{scenario.name}: vehicle spectrum, measured vs fitted")
-            files.append(out / "fit_spectra.png")
-            fig.savefig(files[-1], dpi=120)
-        fig = F.figure_history(res)
-        files.append(out / "fit_history.png")
-        fig.savefig(files[-1], dpi=120)
+            out.save_figure(F.figure_spectra(res, title=f"{scenario.name}: vehicle spectrum, measured vs fitted"),
+                            "fit_spectra.png", dpi=120)
+        out.save_figure(F.figure_history(res), "fit_history.png", dpi=120)
     summary = res.to_dict()
     payload = {"command": "fit", "scenario": scenario.name, "record": record_info,
-               "identifiability_warnings": notes, "files": [str(f) for f in files],
-               "total_s": time.perf_counter() - t_start, **summary}
-    write_json(out / "fit.json", payload)
+               "identifiability_warnings": notes, "total_s": time.perf_counter() - t_start, **summary}
+    files = out.commit(payload)
+    payload["files"] = [f.name for f in files]
+    status = 0 if res.converged else EXIT_NOT_CONVERGED
+    if not res.converged:
+        print(f"vcb fit: the optimiser did not converge in --max-iter {args.max_iter} iterations per "
+              f"stage; the results are written with converged false (exit {EXIT_NOT_CONVERGED})",
+              file=sys.stderr)
     if args.json:
         print(json.dumps(payload, indent=2))
-        return 0
+        return status
     print(f"{scenario.name}: {res.summary()}")
     if truth is not None:
         for p in params:
             tv = float(truth.section.ks) if p == "ks" else float(truth.prestress)
             print(f"  truth {p} = {tv:.6g} {F.UNITS[p]}: error {100 * (res.values[p] / tv - 1):+.2f} %")
     print(f"wrote {', '.join(str(f) for f in files)}")
-    return 0
+    return status

@@ -10,7 +10,11 @@ matched frequencies, errors, success flags, stacked over the runs of a sweep; re
 ``vcb_jax.montecarlo.load``),
 montecarlo.json (the parameters of every run, summaries, timings) and PNG figures: histograms
 of the identified f1..fn, success rate per mode and, with --sweep, success rate against the
-swept value.
+swept value. The files are written at once when the run is done (a rerun replaces the
+previous run's files as a whole; ``files`` in montecarlo.json lists them); a sweep commits
+each finished run as it completes (``complete``: false until the last), so an error or an
+interrupt in a later run leaves the earlier runs on disk. Crossings that diverged (non-finite)
+are counted on stdout, in the JSON (``diverged``) and in the figures' titles.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ import sys
 
 import numpy as np
 
-from vcb_jax.cli import UsageError, add_scenario_options, scenario_from_args, write_json
+from vcb_jax.cli import UsageError, add_scenario_options, output_folder, scenario_from_args
 
 SWEEP_FLAGS = {"speed": "speed", "grade": "grade", "interference-dbw": "interference_dbw",
                "interference_dbw": "interference_dbw", "snr-db": "snr_db", "snr_db": "snr_db"}
@@ -211,47 +215,75 @@ def run(args) -> int:
         name, values = parse_sweep(args.sweep)
     else:
         name, values = None, [None]
+    out = output_folder(args, "montecarlo.json", inputs=(args.config,),
+                        writes=("montecarlo.npz", "histograms.png", "success_rate.png")
+                        + (() if name is None else (f"sweep_{name}.png",)))
     for v in values:    # every value checked before the first crossing runs
         try:
             mc.validate(scenario, **(kwargs if name is None else kwargs | {name: v}))
         except ValueError as exc:
             raise UsageError(str(exc)) from None
-    results = []
-    for v in values:
-        kw = dict(kwargs)
-        if name is not None:
-            kw[name] = v
-            _progress(f"{scenario.name}: {args.samples} crossings, {_label(name, v)}")
-        else:
-            _progress(f"{scenario.name}: {args.samples} crossings, {_label('grade', grade)}")
-        results.append(mc.run(scenario, **kw))
-
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    labels = [None] * len(results) if name is None else [_label(name, v) for v in values]
-    mc.save_runs(out / "montecarlo.npz", results, name, values)
-    files = [out / "montecarlo.npz"]
-    if not args.no_figures:
-        title = f"{scenario.name}: {args.samples} crossings" + (
-            "" if name else f", {_label('grade', grade)}" + (f" ({coefficients})" if isinstance(grade, str) else ""))
-        files.append(mc.save_figure(mc.figure_histograms(results, labels=labels, title=title),
-                                    out / "histograms.png"))
-        files.append(mc.save_figure(mc.figure_success(results, labels=labels, title=title),
-                                    out / "success_rate.png"))
-        if name is not None:
-            files.append(mc.save_figure(mc.figure_sweep(name, values, results, title=title),
-                                        out / f"sweep_{name}.png"))
-    result = {"command": "montecarlo", "scenario": scenario.name, "description": scenario.description,
-              "sweep": None if name is None else {"name": name, "values": values},
-              "runs": [r.to_dict() | {"label": lab} for r, lab in zip(results, labels)],
-              "files": [str(f) for f in files + [out / "montecarlo.json"]]}
-    write_json(out / "montecarlo.json", result)
+    with out:
+        results = []
+        for v in values:
+            kw = dict(kwargs)
+            if name is not None:
+                kw[name] = v
+                _progress(f"{scenario.name}: {args.samples} crossings, {_label(name, v)}")
+            else:
+                _progress(f"{scenario.name}: {args.samples} crossings, {_label('grade', grade)}")
+            results.append(mc.run(scenario, **kw))
+            if len(results) < len(values):  # a sweep: each finished run is on disk at once
+                _save(out, scenario, results, name, values, figures=False)
+        files, result = _save(out, scenario, results, name, values, figures=not args.no_figures,
+                              title=f"{scenario.name}: {args.samples} crossings" + (
+                                  "" if name else f", {_label('grade', grade)}"
+                                  + (f" ({coefficients})" if isinstance(grade, str) else "")))
     if args.json:
         print(json.dumps(result, indent=2, default=str))
         return 0
+    labels = [None] * len(results) if name is None else [_label(name, v) for v in values]
     _print(scenario, results, labels, name)
-    print(f"wrote {', '.join(str(f) for f in files + [out / 'montecarlo.json'])}")
+    print(f"wrote {', '.join(str(f) for f in files)}")
     return 0
+
+
+def diverged_note(results) -> str:
+    """'' when every crossing stayed finite, else how many diverged (non-finite), per run."""
+    counts = [(int(np.sum(~np.asarray(r.finite))), r.n_samples) for r in results]
+    if not any(k for k, _ in counts):
+        return ""
+    if len(counts) == 1:
+        k, n = counts[0]
+        return f"{k} of {n} crossings diverged (non-finite)" + (": no result" if k == n else "")
+    return "crossings diverged (non-finite), per run: " + ", ".join(f"{k} of {n}" for k, n in counts)
+
+
+def _save(out, scenario, results, name, values, *, figures, title=""):
+    """Stage montecarlo.npz (and the figures) of the runs done so far and commit them with
+    montecarlo.json: the folder then holds exactly these runs. Returns (paths, the JSON)."""
+    from vcb_jax.montecarlo import runs as mc
+
+    done = values[:len(results)]
+    labels = [None] * len(results) if name is None else [_label(name, v) for v in done]
+    mc.save_runs(out.stage("montecarlo.npz"), results, name, done)
+    note = diverged_note(results)
+    if figures:
+        title = title + (f"\n{note}" if note else "")
+        out.save_figure(mc.figure_histograms(results, labels=labels, title=title), "histograms.png")
+        out.save_figure(mc.figure_success(results, labels=labels, title=title), "success_rate.png")
+        if name is not None:
+            out.save_figure(mc.figure_sweep(name, done, results, title=title), f"sweep_{name}.png")
+    result = {"command": "montecarlo", "scenario": scenario.name, "description": scenario.description,
+              "sweep": None if name is None else {"name": name, "values": values},
+              "complete": len(results) == len(values), "runs_done": len(results),
+              "runs_planned": len(values),
+              "diverged": [int(np.sum(~np.asarray(r.finite))) for r in results],
+              "diverged_note": note or None,
+              "runs": [r.to_dict() | {"label": lab} for r, lab in zip(results, labels)]}
+    files = out.commit(result)
+    result["files"] = [f.name for f in files]
+    return files, result
 
 
 def _print(scenario, results, labels, name):
@@ -263,6 +295,10 @@ def _print(scenario, results, labels, name):
     head = f"{'run':>18} " + " ".join(f"{f'f{k + 1} {fe[k]:.3f}':>13}" for k in range(r0.n_modes)) + f" {'all':>6}"
     print(head)
     for r, lab in zip(results, labels):
+        if not np.any(r.finite):
+            print(f"{(lab or 'success, spread'):>18} every crossing diverged (non-finite): no "
+                  "identification, no success rate")
+            continue
         cells = []
         for k in range(r.n_modes):
             cells.append(f"{100 * r.success_rate[k]:5.1f}%" + (
@@ -270,6 +306,9 @@ def _print(scenario, results, labels, name):
         print(f"{(lab or 'success, spread'):>18} " + " ".join(f"{c:>13}" for c in cells)
               + f" {100 * r.all_success_rate:5.1f}%")
     print("(each cell: success rate, then the std of the relative error of the successes, %)")
+    note = diverged_note(results)
+    if note:
+        print(f"diverged: {note}; a diverged crossing counts as a failure in the success rates")
     t = results[-1].timings
     print(f"timings (last run): compile {t['compile_s']:.1f} s, run {t['run_s']:.1f} s "
           f"({t['crossings_per_s']:.1f} crossings/s)")

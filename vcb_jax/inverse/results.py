@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 
 import jax
 import numpy as np
 
+from vcb_jax import io
 from vcb_jax.inverse.identifiability import Identifiability
 from vcb_jax.inverse.parameters import PARAMETERS, UNITS
 from vcb_jax.model import Bridge
@@ -124,25 +124,30 @@ class FitResult:
 
     def save(self, out_dir) -> list:
         """Write fit.json, fit.npz (paths, histories, spectra) and, with the spectrum loss,
-        fit_spectrum.csv into ``out_dir``; returns the paths."""
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        files = [out / "fit.json", out / "fit.npz"]
-        files[0].write_text(json.dumps(self.to_dict(), indent=2))
+        fit_spectrum.csv into ``out_dir``, each atomically; returns the paths. ``out_dir`` may
+        be an ``io.OutputFolder``: then fit.npz and fit_spectrum.csv are staged in it, fit.json
+        is left to its ``commit``, and the staged names are returned."""
+        staged = isinstance(out_dir, io.OutputFolder)
+
+        def target(name):
+            return out_dir.stage(name) if staged else Path(out_dir) / name
+
         arrays = {f"path_{i}_{s.loss}": s.path for i, s in enumerate(self.stages)}
         arrays |= {f"history_{i}_{s.loss}": np.asarray(s.history) for i, s in enumerate(self.stages)}
         arrays |= {"theta": self.theta, "covariance": self.covariance,
                    "frequencies_identified": self.frequencies_identified,
                    "frequencies_fitted": self.frequencies_fitted}
+        names = ["fit.npz"]
         if self.spectrum is not None:
             arrays |= {f"spectrum_{k}": np.asarray(v) for k, v in self.spectrum.items()}
-            csv = out / "fit_spectrum.csv"
             cols = np.column_stack([self.spectrum[k] for k in ("f", "measured", "start", "fitted")])
-            np.savetxt(csv, cols, delimiter=",", header="f_hz,measured_m_s2,start_m_s2,fitted_m_s2",
-                       comments="")
-            files.append(csv)
-        np.savez(files[1], **arrays)
-        return files
+            io.write_csv(target("fit_spectrum.csv"), cols, "f_hz,measured_m_s2,start_m_s2,fitted_m_s2")
+            names.append("fit_spectrum.csv")
+        io.write_npz(target("fit.npz"), arrays, compressed=False)
+        if staged:
+            return names
+        io.write_json(Path(out_dir) / "fit.json", self.to_dict())
+        return [Path(out_dir) / n for n in ("fit.json", *names)]
 
     def summary(self) -> str:
         """Human-readable lines."""

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vcb_jax import batch
+from vcb_jax import batch, io
 from vcb_jax.batch import Matching
 from vcb_jax.montecarlo.plan import DEFAULT_TOLERANCE
 
@@ -117,16 +117,16 @@ class MCResult:
 
     def save(self, out, name: str = "montecarlo") -> tuple[Path, Path]:
         """Write ``out/name.npz`` (every sample and the parameters as JSON text) and
-        ``out/name.json`` (parameters, summary, timings). Returns the two paths."""
+        ``out/name.json``, each atomically (parameters, summary, timings). Returns the two paths."""
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         npz, js = out / f"{name}.npz", out / f"{name}.json"
-        np.savez_compressed(npz, frequencies=self.frequencies, fe_frequencies=self.fe_frequencies,
-                            matched=self.matched, error=self.error, success=self.success,
-                            finite=self.finite, tolerance=np.float64(self.tolerance),
-                            parameters=np.array(json.dumps(self.parameters)),
-                            timings=np.array(json.dumps(self.timings)))
-        js.write_text(json.dumps(self.to_dict(), indent=2))
+        io.write_npz(npz, dict(frequencies=self.frequencies, fe_frequencies=self.fe_frequencies,
+                               matched=self.matched, error=self.error, success=self.success,
+                               finite=self.finite, tolerance=np.float64(self.tolerance),
+                               parameters=np.array(json.dumps(self.parameters)),
+                               timings=np.array(json.dumps(self.timings))))
+        io.write_json(js, self.to_dict())
         return npz, js
 
 
@@ -140,7 +140,7 @@ def _nan_stat(fn, a):
 
 
 def save_runs(path, results, name=None, values=None) -> Path:
-    """Write several runs (e.g. a sweep) into one NPZ: the per-sample arrays stacked along a
+    """Write several runs (e.g. a sweep) into one NPZ (atomically): the per-sample arrays stacked along a
     leading run axis, the sweep name and values, and each run's parameters and timings as
     JSON text. ``load`` reads it back as a list.
 
@@ -158,15 +158,15 @@ def save_runs(path, results, name=None, values=None) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     stack = lambda attr: np.stack([getattr(r, attr) for r in results])  # noqa: E731
-    np.savez_compressed(
-        path, frequencies=stack("frequencies"), matched=stack("matched"), error=stack("error"),
+    io.write_npz(path, dict(
+        frequencies=stack("frequencies"), matched=stack("matched"), error=stack("error"),
         success=stack("success"), finite=stack("finite"), fe_frequencies=stack("fe_frequencies"),
         success_rate=np.stack([r.success_rate for r in results]),
         tolerance=np.array([r.tolerance for r in results], float),
         sweep_name=np.array("" if name is None else str(name)),
         sweep_values=np.array(["" if v is None else str(v) for v in values]),
         parameters=np.array(json.dumps([r.parameters for r in results])),
-        timings=np.array(json.dumps([r.timings for r in results])))
+        timings=np.array(json.dumps([r.timings for r in results]))))
     return path
 
 
