@@ -1,4 +1,9 @@
-"""``vcb paper``: every study of the seed paper into PNG figures, JSON numbers and report.md."""
+"""``vcb paper``: every study of the seed paper into PNG figures, JSON numbers and report.md.
+
+The files are committed together when the studies are done (``studies.paper.run_paper``):
+an error or Ctrl-C leaves the previous run; ``--only`` updates the studies it runs and keeps
+the others' entries and files; results.json lists the files the folder's run owns.
+"""
 
 from __future__ import annotations
 

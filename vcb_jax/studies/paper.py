@@ -9,7 +9,8 @@ Each study is a function in ``vcb_jax.studies`` returning a dict of numbers (wha
 assumptions, our numbers, the paper's where it states them, and ``checks``: one per statement
 compared, with the paper's precision and, where we depart, our explanation) and writing its
 PNG figure(s). ``run_paper`` runs a selection with a progress bar, writes ``<study>.json``,
-``results.json`` (everything, with the settings) and ``report.md``.
+``results.json`` (everything, with the settings and the manifest ``files``) and ``report.md``,
+all committed at once; a selection keeps the previous run's other studies.
 
 ``--quick`` settings (coarser dt where accuracy allows: 5 ms for the Jiubao crossings,
 fewer sweep points and seeds) keep the whole set short; the full settings
@@ -19,14 +20,15 @@ fewer sweep points and seeds) keep the whole set short; the full settings
 from __future__ import annotations
 
 import json
+import os
 import platform
 import time
 import traceback
-from pathlib import Path
 
+from vcb_jax import io
 from vcb_jax.studies import STUDIES, run_study, settings_for
 from vcb_jax.studies.engine import jsonable, progress
-from vcb_jax.studies.report import write_report
+from vcb_jax.studies.report import render
 
 __all__ = ["STUDIES", "GROUPS", "run_study", "run_paper", "select", "settings_for"]
 
@@ -68,6 +70,11 @@ def run_paper(out, *, only=None, quick=False, show_progress=True, keep_going=Tru
               blas_threads=1) -> dict:
     """Run the selected studies into ``out``: PNGs, ``<study>.json``, ``results.json``, ``report.md``.
 
+    The folder is an ``io.OutputFolder`` (checked before the first study; the run's files are
+    committed together at the end, so an error or an interrupt leaves the previous run). A
+    selection updates the studies it ran and keeps the other studies of the previous run,
+    their entries in results.json and report.md and their files (merge, not overwrite).
+
     Args:
         out: output folder (created).
         only: selection (see ``select``).
@@ -78,29 +85,59 @@ def run_paper(out, *, only=None, quick=False, show_progress=True, keep_going=Tru
         blas_threads: OpenBLAS threads (``studies.engine.limit_blas_threads``: the 196-DOF
             eigen-analyses are fastest single-threaded), or None to leave them alone.
     Returns:
-        dict: meta (mode, wall time, machine), studies (list of result dicts), failed (names).
+        dict: meta (mode, wall time, machine, studies run and kept), studies (list of result
+        dicts, paper order), files (the folder's manifest), failed (names run that failed).
+    Raises:
+        ValueError: an unknown study, or an --out that cannot be used (``io.OutputError``).
     """
     names = select(only)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    results = []
-    for name in progress(names, desc="vcb paper", enabled=show_progress, leave=True):
-        try:
-            results.append(run_study(name, out, quick=quick, show_progress=show_progress,
-                                     blas_threads=blas_threads))
-        except Exception as exc:  # recorded in the report, the other studies still run
-            if not keep_going:
-                raise
-            st = STUDIES[name]
-            results.append(dict(name=name, section=st.section, title=st.title, paper_figures=st.figures,
-                                error=f"{type(exc).__name__}: {exc}",
-                                traceback=traceback.format_exc(limit=6)))
-    meta = dict(mode="quick" if quick else "full", wall_s=time.perf_counter() - t0, studies=names,
-                machine=f"{platform.machine()} {platform.processor() or ''} "
-                        f"{__import__('os').cpu_count()} CPU(s), Python {platform.python_version()}".strip())
-    payload = jsonable(dict(meta=meta, studies=results))
-    (out / "results.json").write_text(json.dumps(payload, indent=2))
-    write_report(out, payload["studies"], meta=meta)
-    payload["failed"] = [r["name"] for r in results if "error" in r]
+    folder = io.OutputFolder(out, "results.json", writes=("report.md", *(f"{n}.json" for n in names)))
+    with folder:
+        previous = _previous_studies(folder)
+        staging = folder.staging_folder()
+        t0 = time.perf_counter()
+        results = {}
+        for name in progress(names, desc="vcb paper", enabled=show_progress, leave=True):
+            try:
+                results[name] = run_study(name, staging, quick=quick, show_progress=show_progress,
+                                          blas_threads=blas_threads)
+            except Exception as exc:  # recorded in the report, the other studies still run
+                if not keep_going:
+                    raise
+                st = STUDIES[name]
+                results[name] = dict(name=name, section=st.section, title=st.title, paper_figures=st.figures,
+                                     error=f"{type(exc).__name__}: {exc}",
+                                     traceback=traceback.format_exc(limit=6))
+        kept = [n for n in STUDIES if n in previous and n not in results]
+        for n in kept:
+            for f in (f"{n}.json", *previous[n].get("figures", [])):
+                folder.keep(str(f))
+        merged = [results[n] if n in results else previous[n] for n in STUDIES if n in results or n in kept]
+        meta = dict(mode=_mode(merged, quick), wall_s=time.perf_counter() - t0, studies=names, studies_kept=kept,
+                    machine=f"{platform.machine()} {platform.processor() or ''} "
+                            f"{os.cpu_count()} CPU(s), Python {platform.python_version()}".strip())
+        payload = jsonable(dict(meta=meta, studies=merged))
+        folder.write_text("report.md", render(payload["studies"], meta=meta))
+        payload["files"] = [f.relative_to(folder.path).as_posix() for f in folder.commit(payload)]
+    payload["failed"] = [n for n, r in results.items() if "error" in r]
     return payload
+
+
+def _mode(studies, quick) -> str:
+    """"quick" or "full", or "mixed (quick: names; full: names)" when a selection kept studies
+    of the other mode."""
+    modes = sorted({r.get("mode") for r in studies if r.get("mode")})
+    if len(modes) <= 1:
+        return "quick" if quick else "full"
+    return "mixed (" + "; ".join(f"{m}: {', '.join(r['name'] for r in studies if r.get('mode') == m)}"
+                                 for m in modes) + ")"
+
+
+def _previous_studies(folder) -> dict:
+    """name -> result dict of the studies in the folder's previous results.json (none when it
+    is missing or unreadable)."""
+    try:
+        studies = json.loads((folder.path / folder.main).read_text()).get("studies", [])
+    except (OSError, ValueError, AttributeError):
+        return {}
+    return {r["name"]: r for r in studies if isinstance(r, dict) and r.get("name") in STUDIES}

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from vcb_jax import io
+
 __all__ = ["write_report", "render"]
 
 
@@ -100,5 +102,5 @@ def render(results, *, meta) -> str:
 def write_report(out, results, *, meta) -> Path:
     """Write ``out/report.md``; returns its path."""
     path = Path(out) / "report.md"
-    path.write_text(render(results, meta=meta))
+    io.write_text(path, render(results, meta=meta))
     return path
