@@ -145,9 +145,6 @@ def run(args) -> int:
         return run_simulated(args, out)
 
 
-# ---------------------------------------------------------------------------------------
-
-
 def _vehicle(args, base):
     from vcb_jax.model import Vehicle
 
@@ -177,7 +174,6 @@ def run_simulated(args, out) -> int:
     from vcb_jax.fe.assembly import mesh
     from vcb_jax.fe.modal import mode_shapes, natural_frequencies
     from vcb_jax.identification import identify as idf
-    from vcb_jax.identification.spectrum import fft_length
 
     t_start = time.perf_counter()
     timings = {}
@@ -205,10 +201,8 @@ def run_simulated(args, out) -> int:
         t_end = exit_time(bridge.length, speed, float(vehicle.acceleration))
     n_t = n_steps_for(t_end, dt)
     basis = args.basis_modes if args.basis_modes is not None else sim_cfg.get("n_modes")
-    n_free = mesh(bridge).n_free
-    check_steps(n_t, dt, t_end, n_modes=n_free if basis is None else int(basis), n_dof=n_free,
-                n_probes=max(len(scenario.probes), 1),
-                spectrum_points=fft_length(n_t, settings.pad, settings.n_fft), what="vcb identify")
+    check_steps(n_t, dt, t_end, n_modes=mesh(bridge).n_free if basis is None else int(basis), what="vcb identify",
+                n_dof=mesh(bridge).n_free, spectrum_points=idf.fft_length(n_t, settings.pad, settings.n_fft))
     integrator = sim_cfg.get("integrator", "wilson")
     theta = float(sim_cfg.get("theta", 1.4))
     probes = tuple(float(p) for p in scenario.probes)
@@ -394,9 +388,6 @@ def _print_table(scenario, rows, table1, fe, speed, vehicle):
         print(f"{r['order']:>5} {r['fe_free_hz']:>8.4f} | "
               + " | ".join(f"{_fmt(r[s + '_hz'])} {_fmt_pct(_percent(r[s + '_error_vs_fe_free']))}"
                            for s in ("bridge_acc", "vehicle_acc", "contact_acc")))
-
-
-# ---------------------------------------------------------------------------------------
 
 
 def _parse_spans(text):

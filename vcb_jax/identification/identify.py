@@ -32,19 +32,21 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from vcb_jax import sizing
 from vcb_jax.identification.contact import contact_acceleration, contact_displacement, contact_response
 from vcb_jax.identification.core import Identification, identify_core
 from vcb_jax.identification.pairing import Pairs, line_scores, pair_peaks, select_lines, unpaired_mask
 from vcb_jax.identification.peaks import Peaks, find_peaks
 from vcb_jax.identification.settings import Settings, concrete_dt
 from vcb_jax.identification.spans import band_limits, crossed_spans, pair_spacing
-from vcb_jax.identification.spectrum import Spectrum, amplitude_spectrum, window_lobe
+from vcb_jax.identification.spectrum import Spectrum, amplitude_spectrum, fft_length, window_lobe
 
 __all__ = ["Settings", "Spectrum", "Peaks", "Pairs", "Identification", "SIGNALS",
            "amplitude_spectrum", "find_peaks", "pair_peaks", "line_scores", "unpaired_mask",
            "select_lines", "pair_spacing", "band_limits",
            "contact_acceleration", "contact_displacement", "contact_response",
-           "identify_core", "identify", "identify_frequencies", "window_lobe", "crossed_spans"]
+           "identify_core", "identify", "identify_frequencies", "window_lobe", "crossed_spans",
+           "fft_length"]
 
 SIGNALS = ("vehicle_acc", "contact_acc", "bridge_acc")
 """Records ``identify`` can use: body acceleration, contact-point acceleration recovered
@@ -213,6 +215,8 @@ def identify(record, bridge, vehicle=None, n_modes: int = 4, *, signal: str = "v
     rec = _samples(record, signal, probe, dt, t)
     veh = _vehicle_of(vehicle, speed, signal)
     st = _below_nyquist(st, rec.dt)
+    sizing.require(sizing.estimate(spectrum_points=fft_length(rec.x.size, st.pad, st.n_fft)),
+                   "the identification", hint=f"a record of {rec.x.size} samples with pad = {st.pad}")
     used = crossed_spans(spans, veh.speed * rec.x.size * rec.dt)
     return identify_core(jnp.asarray(rec.x), veh.speed, veh.mass, veh.stiffness, veh.damping, dt=rec.dt,
                          spans=used, n_modes=int(n_modes), settings=st, source=_SOURCE_OF_SIGNAL[signal])

@@ -32,8 +32,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vcb_jax.crossing.simulate import contact_model, crossing
+from vcb_jax.crossing.simulate import check_steps, contact_model, crossing
+from vcb_jax.fe.assembly import mesh
 from vcb_jax.identification import identify as idf
+from vcb_jax.identification.spectrum import fft_length
 from vcb_jax.inverse.parameters import PARAMETERS, bridge_at, check_params, check_start, free_mask
 from vcb_jax.inverse.records import as_record
 from vcb_jax.inverse.road import roughness_power
@@ -224,7 +226,8 @@ def spectral_misfit(measured, bridge: Bridge, vehicle: Vehicle, *, params=PARAME
     Returns:
         SpectralMisfit.
     Raises:
-        ValueError: a bad record or setting (names it, its value and the allowed range).
+        ValueError: a bad record or setting (names it, its value and the allowed range), or
+            a model over the memory budget (``simulate.check_steps``).
     """
     params = check_params(params)
     check_start(bridge, params)
@@ -246,6 +249,10 @@ def spectral_misfit(measured, bridge: Bridge, vehicle: Vehicle, *, params=PARAME
         x_end = float(vehicle.speed) * (t[-1] + step)
         if float(np.asarray(roughness.x)[-1]) < x_end - 1e-9 or float(np.asarray(roughness.x)[0]) > 1e-9:
             raise ValueError(f"roughness profile must cover x = 0 .. {x_end:g} m (the record's run)")
+    n_free = mesh(bridge).n_free
+    check_steps((n - 1) * int(substeps) + 1, float(step) / int(substeps), n * float(step),
+                n_modes=n_free if basis_modes is None else int(basis_modes), n_dof=n_free,
+                spectrum_points=fft_length(n, int(pad), None), what="the spectral misfit")
     meas = idf.amplitude_spectrum(acc, step, pad=pad, f_max=hi)
     f_all = np.asarray(meas.f)
     i_lo = int(np.searchsorted(f_all, lo - 1e-12))
