@@ -6,6 +6,7 @@ the manifest in the main JSON) and of ``vcb_jax.cli`` (exit 2 before any work fo
 smallest preset, so that a whole run takes seconds.
 """
 
+import functools
 import json
 import os
 import signal
@@ -19,14 +20,18 @@ from vcb_jax import io
 from vcb_jax.cli import main
 
 FAST = ["identify", "--preset", "yang2004", "--n-modes", "1"]
+FIT = ["fit", "--preset", "yang2004", "--design-ks-mpa", "50", "--truth-ks-mpa", "100", "--params", "ks",
+       "--loss", "frequencies", "--n-modes", "1", "--no-coarse", "--basis-modes", "4", "--quiet"]
+MC = ["montecarlo", "--preset", "yang2004", "--samples", "2", "--n-modes", "1", "--basis-modes", "4",
+      "--no-progress"]
 
 
-def _owned_state(folder):
+def _owned_state(folder, main_json="identify.json"):
     """(main JSON, set of files present) of a folder; asserts that no staging or temporary
     file is left and that every file the manifest lists exists."""
     names = set(os.listdir(folder))
     assert not [n for n in names if n.startswith(io.STAGING_PREFIX) or n.endswith(".tmp")], names
-    data = json.loads((folder / "identify.json").read_text())
+    data = json.loads((folder / main_json).read_text())
     assert set(data["files"]) <= names, (data["files"], names)
     return data, names
 
@@ -114,3 +119,171 @@ def test_interrupts_leave_the_previous_or_the_new_complete_run(tmp_path):
         data, _ = _owned_state(out)
         assert data["parameters"] == before["parameters"] and data["files"] == before["files"]
     assert seen - {0}, "no run was interrupted: the moments missed the run"
+
+
+@pytest.mark.parametrize("argv", [FIT, MC], ids=["fit", "montecarlo"])
+def test_fit_and_montecarlo_refuse_an_out_that_is_a_file_before_work(argv, tmp_path, capsys):
+    target = tmp_path / "taken"
+    target.write_text("the user's file")
+    t0 = time.perf_counter()
+    assert main([*argv, "--out", str(target)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--out" in err[0] and "not a folder" in err[0]
+    assert target.read_text() == "the user's file"
+    assert time.perf_counter() - t0 < 5.0  # nothing simulated or fitted
+
+
+def test_fit_never_overwrites_a_record_csv_it_does_not_own(tmp_path, capsys):
+    """The issue's case: the user's record.csv in --out, where a synthetic fit writes its own."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "record.csv").write_text("t,a\n0,1\n")
+    t0 = time.perf_counter()
+    assert main([*FIT, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "record.csv exists and is not a file of a previous run" in err[0], err
+    assert (out / "record.csv").read_text() == "t,a\n0,1\n" and os.listdir(out) == ["record.csv"]
+    assert time.perf_counter() - t0 < 5.0
+
+
+@pytest.mark.slow
+def test_fit_that_does_not_converge_exits_3_with_its_files_listed(tmp_path, capsys):
+    """--max-iter 1 stops the optimiser before it converges (yang2004, ks from 50 to 100 MPa):
+    exit 3, the results written with converged false, record.csv owned, so a rerun may
+    replace it."""
+    from vcb_jax.cli import fit as fit_cli
+
+    out = tmp_path / "out"
+    assert main([*FIT, "--max-iter", "1", "--no-figures", "--out", str(out)]) == fit_cli.EXIT_NOT_CONVERGED
+    captured = capsys.readouterr()
+    assert "did not converge" in captured.err and "NOT converged" in captured.out
+    data, names = _owned_state(out, "fit.json")
+    assert data["converged"] is False
+    assert set(data["files"]) == {"fit.json", "fit.npz", "record.csv"} == names
+    io.OutputFolder(out, "fit.json", writes=fit_cli.FILES + ("record.csv",))  # a rerun is allowed
+    with pytest.raises(SystemExit):
+        main(["fit", "--help"])
+    assert "3 the optimiser did not converge" in " ".join(capsys.readouterr().out.split())
+
+
+def test_montecarlo_sweep_saves_each_run_and_a_ctrl_c_in_the_save_keeps_it(tmp_path, capsys, monkeypatch):
+    """speed=10,20 where the second run fails (as when it runs out of memory): the first run
+    is on disk, marked incomplete; then a rerun interrupted while it saves its figures leaves
+    that folder as it was; then a complete rerun replaces it as a whole."""
+    from vcb_jax.montecarlo import runs
+
+    real_run, done = runs.run, []
+
+    @functools.wraps(real_run)  # montecarlo.validate reads run's signature
+    def second_fails(*a, **kw):
+        if done:
+            raise ValueError("out of memory (simulated failure of the second run)")
+        done.append(real_run(*a, **kw))
+        return done[0]
+
+    out = tmp_path / "out"
+    sweep = [*MC, "--sweep", "speed=10,20", "--out", str(out)]
+    monkeypatch.setattr(runs, "run", second_fails)
+    assert main(sweep) == 2
+    first, names = _owned_state(out, "montecarlo.json")
+    assert first["complete"] is False and first["runs_done"] == 1 and len(first["runs"]) == 1
+    assert set(first["files"]) == {"montecarlo.npz", "montecarlo.json"} == names
+    assert len(runs.load(out / "montecarlo.npz")) == 1
+
+    def interrupted(*a, **kw):
+        raise KeyboardInterrupt
+
+    @functools.wraps(real_run)
+    def cached(*a, **kw):  # the first run's result again: this part tests the writing only
+        return done[0]
+
+    monkeypatch.setattr(runs, "run", cached)
+    monkeypatch.setattr(runs, "figure_success", interrupted)
+    assert main(sweep) == 130
+    again, names = _owned_state(out, "montecarlo.json")
+    assert again == first and names == {"montecarlo.npz", "montecarlo.json"}
+
+    monkeypatch.undo()
+    monkeypatch.setattr(runs, "run", cached)
+    assert main(sweep) == 0
+    last, names = _owned_state(out, "montecarlo.json")
+    assert last["complete"] is True and last["runs_done"] == 2 and last["diverged"] == [0, 0]
+    assert names == set(last["files"]) == {"montecarlo.npz", "montecarlo.json", "histograms.png",
+                                           "success_rate.png", "sweep_speed.png"}
+    capsys.readouterr()
+
+
+def test_montecarlo_says_when_every_crossing_diverged(tmp_path, capsys, monkeypatch):
+    """A 7000 dBW interference force is infinite in float64: every crossing is non-finite.
+    The run must say so (stdout, JSON, figure titles), not print a 0.0 % success rate."""
+    from vcb_jax.montecarlo import runs
+
+    titles = []
+    real = runs.figure_histograms
+    monkeypatch.setattr(runs, "figure_histograms", lambda *a, **kw: titles.append(kw["title"]) or real(*a, **kw))
+    out = tmp_path / "out"
+    assert main([*MC, "--interference-dbw", "7000", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "every crossing diverged" in text and "2 of 2 crossings diverged" in text
+    assert "0.0%" not in text
+    data, _ = _owned_state(out, "montecarlo.json")
+    assert data["diverged"] == [2] and "2 of 2" in data["diverged_note"]
+    assert titles and "2 of 2 crossings diverged" in titles[0]
+
+
+def _fake_studies(monkeypatch, value):
+    """Replace the studies speed and snr by cheap ones that write one figure each and report
+    ``value``: what is tested here is how ``run_paper`` writes and merges, not the physics."""
+    import dataclasses
+
+    from vcb_jax.studies import STUDIES, common
+
+    def make(name, fail=False):
+        def fn(settings, out, show_progress):
+            if fail:
+                raise RuntimeError("the study broke")
+            (out / f"{name}.png").write_bytes(b"\x89PNG fake " + str(value).encode())
+            return common.result(varied="nothing", numbers={"value": value}, figures=[f"{name}.png"])
+        return fn
+
+    for name in ("speed", "snr"):
+        monkeypatch.setitem(STUDIES, name, dataclasses.replace(STUDIES[name], fn=make(name)))
+    return make
+
+
+def test_paper_only_merges_with_the_previous_run(tmp_path, monkeypatch):
+    from vcb_jax.studies import STUDIES, paper
+
+    out = tmp_path / "paper"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    _fake_studies(monkeypatch, 1)
+    paper.run_paper(out, only="speed,snr", show_progress=False)
+    data, names = _owned_state(out, "results.json")
+    assert [s["name"] for s in data["studies"]] == ["speed", "snr"]
+    assert set(data["files"]) == {"speed.json", "speed.png", "snr.json", "snr.png", "report.md", "results.json"}
+
+    _fake_studies(monkeypatch, 2)
+    paper.run_paper(out, only="snr", show_progress=False)  # the issue: this orphaned speed
+    data, names = _owned_state(out, "results.json")
+    by_name = {s["name"]: s for s in data["studies"]}
+    assert list(by_name) == ["speed", "snr"] and data["meta"]["studies_kept"] == ["speed"]
+    assert by_name["speed"]["numbers"]["value"] == 1 and by_name["snr"]["numbers"]["value"] == 2
+    assert {"speed.png", "speed.json", "snr.png", "notes.txt"} <= names
+    assert set(data["files"]) == names - {"notes.txt"}
+    report = (out / "report.md").read_text()
+    assert "(`speed`)" in report and "(`snr`)" in report
+
+    make = _fake_studies(monkeypatch, 3)
+    import dataclasses
+    monkeypatch.setitem(STUDIES, "speed", dataclasses.replace(STUDIES["speed"], fn=make("speed", fail=True)))
+    with pytest.raises(RuntimeError):
+        paper.run_paper(out, only="snr,speed", show_progress=False, keep_going=False)
+    assert _owned_state(out, "results.json") == (data, names)  # the previous run, whole
+
+
+def test_paper_refuses_an_out_that_is_a_file(tmp_path, capsys):
+    target = tmp_path / "taken"
+    target.write_text("the user's file")
+    assert main(["paper", "--quick", "--only", "snr", "--no-progress", "--out", str(target)]) == 2
+    assert "not a folder" in capsys.readouterr().err and target.read_text() == "the user's file"
