@@ -106,3 +106,18 @@ def test_cli_refuses_an_oversized_run_in_one_line(argv, tmp_path, capsys, monkey
 def test_cli_memory_budget_flag_is_checked(tmp_path, capsys):
     assert main(["identify", "--preset", "yang2004", "--memory-budget", "0", "--out", str(tmp_path)]) == 2
     assert "--memory-budget" in capsys.readouterr().err
+
+
+def test_a_batch_is_sized_before_it_is_placed(monkeypatch):
+    """The studies' and Monte-Carlo's engine: 8 crossings of 25 M steps (about 46 GB) are
+    refused before any input is placed or compiled."""
+    from vcb_jax import batch
+
+    monkeypatch.setenv(sizing.ENV, "4")
+    cm = S.contact_model(SC.bridge, 4, True)
+    plan = batch.Plan(n_steps=25_000_000, batched=("key",), dt=SC.dt)
+    inputs = batch.Inputs(key=batch.sample_keys(0, 0, 8), model=cm, vehicle=SC.vehicle)
+    with pytest.raises(sizing.MemoryBudgetError, match="a batch of 8 samples needs about"):
+        batch.run(plan, batch.make_mesh(), inputs)
+    small = batch.check_size(batch.Plan(n_steps=2501, batched=("key",), dt=SC.dt), inputs)
+    assert 0 < small.total < 1e8

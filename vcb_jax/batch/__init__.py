@@ -26,6 +26,7 @@ from vcb_jax.batch.engine import (
     Outputs,
     Plan,
     RoadDraw,
+    check_size,
     executable,
     make_mesh,
     place,
@@ -38,7 +39,7 @@ from vcb_jax.batch.engine import (
 from vcb_jax.batch.matching import RULES, Matching, match_modes
 
 __all__ = ["AXIS", "HISTORIES", "RoadDraw", "Identify", "Plan", "Inputs", "Outputs", "sample",
-           "split_key", "sample_keys", "make_mesh", "place", "executable", "to_host", "run",
+           "split_key", "sample_keys", "make_mesh", "place", "executable", "to_host", "run", "check_size",
            "CacheInfo", "bridge_key", "build_contact_model", "contact_model_for",
            "cached_models", "buckling_load_for", "cache_info", "clear_cache", "DT_REF",
            "NoiseScaling", "force_sigma_at", "snr_at", "white_force", "RULES", "Matching",

@@ -41,16 +41,17 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from vcb_jax import sizing
 from vcb_jax.batch.cache import executable_for
 from vcb_jax.batch.disturbances import NoiseScaling
 from vcb_jax.crossing.simulate import ContactModel, crossing
 from vcb_jax.identification import identify as idf
 from vcb_jax.model import Profile, Vehicle
 from vcb_jax.roads.noise import add_signal_noise, interference_force
-from vcb_jax.roads.roughness import iso8608
+from vcb_jax.roads.roughness import iso8608, profile_grid
 
 __all__ = ["AXIS", "HISTORIES", "RoadDraw", "Identify", "Plan", "Inputs", "Outputs", "sample",
-           "split_key", "sample_keys", "make_mesh", "place", "executable", "to_host", "run"]
+           "split_key", "sample_keys", "make_mesh", "place", "executable", "to_host", "run", "check_size"]
 
 AXIS = "samples"
 """Name of the mesh axis the samples are sharded over."""
@@ -270,7 +271,28 @@ def to_host(tree):
     return jax.tree_util.tree_map(np.asarray, tree)
 
 
+def check_size(plan: Plan, inputs: Inputs) -> sizing.Estimate:
+    """The memory estimate of a batch (``sizing.estimate``: its samples' crossings, drawn roads
+    and spectra); raises ``sizing.MemoryBudgetError`` (a ValueError) over the budget."""
+    lead = [jax.tree_util.tree_leaves(getattr(inputs, f)) for f in plan.batched]
+    n = next((int(np.shape(v[0])[0]) for v in lead if v), 1)
+    road = plan.road
+    pts = 0 if road is None else profile_grid(road.length, road.dx, road.band[1])[0]
+    m = int(np.shape(inputs.model.omega2)[-1]) if inputs.model is not None and plan.crossing else 0
+    spec = plan.identify
+    est = sizing.estimate(n_steps=plan.n_steps if plan.crossing else 0, n_modes=m,
+                          n_probes=0 if inputs.probes is None else int(np.shape(inputs.probes)[-1]),
+                          batch=n, profile_points=pts, n_harmonics=0 if road is None else road.n_harmonics,
+                          road_method="fft" if road is None else road.method,
+                          spectrum_points=0 if spec is None else idf.fft_length(plan.n_steps, spec.settings.pad,
+                                                                                spec.settings.n_fft))
+    return sizing.require(est, f"a batch of {n} samples", hint=f"{plan.n_steps} steps each: "
+                          "fewer samples at once (a smaller batch) or a shorter record lowers it")
+
+
 def run(plan: Plan, mesh: Mesh, inputs: Inputs) -> Outputs:
-    """Place ``inputs``, run the (cached) executable, return NumPy ``Outputs``."""
+    """Size the batch (``check_size``), place ``inputs``, run the (cached) executable, return
+    NumPy ``Outputs``."""
+    check_size(plan, inputs)
     placed = place(plan, mesh, inputs)
     return to_host(executable(plan, mesh, placed)(placed))
