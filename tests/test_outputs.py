@@ -276,10 +276,14 @@ def test_paper_only_merges_with_the_previous_run(tmp_path, monkeypatch):
 
     make = _fake_studies(monkeypatch, 3)
     import dataclasses
-    monkeypatch.setitem(STUDIES, "speed", dataclasses.replace(STUDIES["speed"], fn=make("speed", fail=True)))
+    monkeypatch.setitem(STUDIES, "snr", dataclasses.replace(STUDIES["snr"], fn=make("snr", fail=True)))
+    assert paper.select("snr,speed") == ["speed", "snr"]
     with pytest.raises(RuntimeError):
         paper.run_paper(out, only="snr,speed", show_progress=False, keep_going=False)
-    assert _owned_state(out, "results.json") == (data, names)  # the previous run, whole
+    data, names = _owned_state(out, "results.json")  # speed saved as it finished; snr as it was
+    by_name = {s["name"]: s for s in data["studies"]}
+    assert by_name["speed"]["numbers"]["value"] == 3 and by_name["snr"]["numbers"]["value"] == 2
+    assert data["meta"]["complete"] is False and set(data["files"]) == names - {"notes.txt"}
 
 
 def test_paper_refuses_an_out_that_is_a_file(tmp_path, capsys):

@@ -1,8 +1,9 @@
 """``vcb paper``: every study of the seed paper into PNG figures, JSON numbers and report.md.
 
-The files are committed together when the studies are done (``studies.paper.run_paper``):
-an error or Ctrl-C leaves the previous run; ``--only`` updates the studies it runs and keeps
-the others' entries and files; results.json lists the files the folder's run owns.
+Each finished study is committed with results.json and report.md at once
+(``studies.paper.run_paper``): an error or Ctrl-C keeps the studies done and the previous
+run's others, never half a study; ``--only`` updates the studies it runs and keeps the
+others' entries and files; results.json lists the files the folder's run owns.
 """
 
 from __future__ import annotations

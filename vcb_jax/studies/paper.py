@@ -10,7 +10,7 @@ assumptions, our numbers, the paper's where it states them, and ``checks``: one 
 compared, with the paper's precision and, where we depart, our explanation) and writing its
 PNG figure(s). ``run_paper`` runs a selection with a progress bar, writes ``<study>.json``,
 ``results.json`` (everything, with the settings and the manifest ``files``) and ``report.md``,
-all committed at once; a selection keeps the previous run's other studies.
+committed after each study; a selection keeps the previous run's other studies.
 
 ``--quick`` settings (coarser dt where accuracy allows: 5 ms for the Jiubao crossings,
 fewer sweep points and seeds) keep the whole set short; the full settings
@@ -70,10 +70,12 @@ def run_paper(out, *, only=None, quick=False, show_progress=True, keep_going=Tru
               blas_threads=1) -> dict:
     """Run the selected studies into ``out``: PNGs, ``<study>.json``, ``results.json``, ``report.md``.
 
-    The folder is an ``io.OutputFolder`` (checked before the first study; the run's files are
-    committed together at the end, so an error or an interrupt leaves the previous run). A
-    selection updates the studies it ran and keeps the other studies of the previous run,
-    their entries in results.json and report.md and their files (merge, not overwrite).
+    The folder is an ``io.OutputFolder``, checked before the first study. Each finished study
+    is committed at once with results.json and report.md (``meta.complete`` false until the
+    last), so an error or an interrupt keeps the studies already done; a study's own files
+    are committed together, never half. A selection updates the studies it runs and keeps the
+    other studies of the previous run, their entries in results.json and report.md and their
+    files (merge, not overwrite).
 
     Args:
         out: output folder (created).
@@ -91,16 +93,18 @@ def run_paper(out, *, only=None, quick=False, show_progress=True, keep_going=Tru
         ValueError: an unknown study, or an --out that cannot be used (``io.OutputError``).
     """
     names = select(only)
+    if not names:
+        raise ValueError(f"only = {only!r} selects no study; allowed: names of STUDIES or GROUPS")
     folder = io.OutputFolder(out, "results.json", writes=("report.md", *(f"{n}.json" for n in names)))
     with folder:
-        previous = _previous_studies(folder)
-        staging = folder.staging_folder()
+        state = _previous_studies(folder)   # name -> entry: the previous run's, then this run's
+        previous = set(state)
         t0 = time.perf_counter()
         results = {}
         for name in progress(names, desc="vcb paper", enabled=show_progress, leave=True):
             try:
-                results[name] = run_study(name, staging, quick=quick, show_progress=show_progress,
-                                          blas_threads=blas_threads)
+                results[name] = run_study(name, folder.staging_folder(), quick=quick,
+                                          show_progress=show_progress, blas_threads=blas_threads)
             except Exception as exc:  # recorded in the report, the other studies still run
                 if not keep_going:
                     raise
@@ -108,18 +112,28 @@ def run_paper(out, *, only=None, quick=False, show_progress=True, keep_going=Tru
                 results[name] = dict(name=name, section=st.section, title=st.title, paper_figures=st.figures,
                                      error=f"{type(exc).__name__}: {exc}",
                                      traceback=traceback.format_exc(limit=6))
-        kept = [n for n in STUDIES if n in previous and n not in results]
-        for n in kept:
-            for f in (f"{n}.json", *previous[n].get("figures", [])):
-                folder.keep(str(f))
-        merged = [results[n] if n in results else previous[n] for n in STUDIES if n in results or n in kept]
-        meta = dict(mode=_mode(merged, quick), wall_s=time.perf_counter() - t0, studies=names, studies_kept=kept,
-                    machine=f"{platform.machine()} {platform.processor() or ''} "
-                            f"{os.cpu_count()} CPU(s), Python {platform.python_version()}".strip())
-        payload = jsonable(dict(meta=meta, studies=merged))
-        folder.write_text("report.md", render(payload["studies"], meta=meta))
-        payload["files"] = [f.relative_to(folder.path).as_posix() for f in folder.commit(payload)]
+            state[name] = results[name]
+            meta = dict(mode=_mode(list(state.values()), quick), wall_s=time.perf_counter() - t0,
+                        studies=names, complete=len(results) == len(names),
+                        studies_kept=[n for n in STUDIES if n in previous and n not in names],
+                        machine=f"{platform.machine()} {platform.processor() or ''} "
+                                f"{os.cpu_count()} CPU(s), Python {platform.python_version()}".strip())
+            payload = _commit(folder, state, name, meta)
     payload["failed"] = [n for n, r in results.items() if "error" in r]
+    return payload
+
+
+def _commit(folder, state, name, meta) -> dict:
+    """Commit results.json and report.md of every study in ``state`` (paper order), with the
+    files of study ``name`` just staged and the other studies' files kept; returns the payload
+    with its manifest ``files``. Called after each study, so a finished study is on disk."""
+    for n, r in state.items():
+        if n != name:
+            for f in (f"{n}.json", *r.get("figures", [])):
+                folder.keep(str(f))
+    payload = jsonable(dict(meta=meta, studies=[state[n] for n in STUDIES if n in state]))
+    folder.write_text("report.md", render(payload["studies"], meta=meta))
+    payload["files"] = [f.relative_to(folder.path).as_posix() for f in folder.commit(payload)]
     return payload
 
 
