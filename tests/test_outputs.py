@@ -121,29 +121,38 @@ def test_interrupts_leave_the_previous_or_the_new_complete_run(tmp_path):
     assert seen - {0}, "no run was interrupted: the moments missed the run"
 
 
-@pytest.mark.parametrize("argv", [FIT, MC], ids=["fit", "montecarlo"])
-def test_fit_and_montecarlo_refuse_an_out_that_is_a_file_before_work(argv, tmp_path, capsys):
+@pytest.mark.parametrize("argv", [FIT, MC, ["modes", "--preset", "yang2004"]], ids=["fit", "montecarlo", "modes"])
+def test_each_command_refuses_an_out_that_is_a_file_before_work(argv, tmp_path, capsys, monkeypatch):
+    from vcb_jax.inverse import fit
+    from vcb_jax.montecarlo import runs
+
+    def no_work(*a, **kw):
+        raise AssertionError("work started before --out was checked")
+
+    for module, name in ((runs, "prepare"), (fit, "synthetic_record"), (fit, "fit")):
+        monkeypatch.setattr(module, name, no_work)
+    monkeypatch.setattr("vcb_jax.fe.modal.natural_frequencies", no_work)  # imported at call time
     target = tmp_path / "taken"
     target.write_text("the user's file")
-    t0 = time.perf_counter()
     assert main([*argv, "--out", str(target)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--out" in err[0] and "not a folder" in err[0]
     assert target.read_text() == "the user's file"
-    assert time.perf_counter() - t0 < 5.0  # nothing simulated or fitted
 
 
-def test_fit_never_overwrites_a_record_csv_it_does_not_own(tmp_path, capsys):
-    """The issue's case: the user's record.csv in --out, where a synthetic fit writes its own."""
+def test_fit_never_overwrites_a_record_csv_it_does_not_own(tmp_path, capsys, monkeypatch):
+    """The issue's case: the user's record.csv in --out, where a synthetic fit writes its own:
+    refused before the record is simulated."""
+    from vcb_jax.inverse import fit
+
+    monkeypatch.setattr(fit, "synthetic_record", lambda *a, **kw: pytest.fail("simulated first"))
     out = tmp_path / "out"
     out.mkdir()
     (out / "record.csv").write_text("t,a\n0,1\n")
-    t0 = time.perf_counter()
     assert main([*FIT, "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "record.csv exists and is not a file of a previous run" in err[0], err
     assert (out / "record.csv").read_text() == "t,a\n0,1\n" and os.listdir(out) == ["record.csv"]
-    assert time.perf_counter() - t0 < 5.0
 
 
 @pytest.mark.slow
@@ -291,3 +300,10 @@ def test_paper_refuses_an_out_that_is_a_file(tmp_path, capsys):
     target.write_text("the user's file")
     assert main(["paper", "--quick", "--only", "snr", "--no-progress", "--out", str(target)]) == 2
     assert "not a folder" in capsys.readouterr().err and target.read_text() == "the user's file"
+
+
+def test_modes_lists_its_file(tmp_path, capsys):
+    assert main(["modes", "--preset", "yang2004", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "modes.json").read_text())
+    assert data["files"] == ["modes.json"] and len(data["modes"]) == 4
+    capsys.readouterr()

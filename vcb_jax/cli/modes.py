@@ -1,4 +1,7 @@
-"""``vcb modes``: natural frequencies and buckling load, beside the paper's values."""
+"""``vcb modes``: natural frequencies and buckling load, beside the paper's values.
+
+Writes modes.json to --out (checked before the eigen-analysis; committed through
+``io.OutputFolder`` with its manifest)."""
 
 from __future__ import annotations
 
@@ -6,7 +9,7 @@ import json
 
 import numpy as np
 
-from vcb_jax.cli import add_scenario_options, scenario_from_args, write_json
+from vcb_jax.cli import add_scenario_options, output_folder, scenario_from_args
 
 
 def register(sub):
@@ -20,6 +23,7 @@ def run(args) -> int:
     from vcb_jax.fe.modal import buckling_load, natural_frequencies
 
     scenario, _ = scenario_from_args(args)
+    out = output_folder(args, "modes.json", inputs=(args.config,))
     bridge = scenario.bridge
     f = np.asarray(natural_frequencies(bridge, args.n_modes))
     pcr = float(buckling_load(bridge))
@@ -34,7 +38,8 @@ def run(args) -> int:
         rows.append(row)
     result = {"scenario": scenario.name, "spans_m": list(bridge.spans), "prestress_n": float(bridge.prestress),
               "slip_modulus_n_per_m2": float(bridge.section.ks), "buckling_load_n": pcr, "modes": rows}
-    write_json(args.out / "modes.json", result)
+    with out:
+        out.commit(result)
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
