@@ -90,12 +90,26 @@ def estimate(*, n_steps: int = 0, n_modes: int = 0, n_dof: int = 0, n_probes: in
                      ("road profile", b * road), ("spectrum", b * SPECTRUM_POINT * int(spectrum_points))))
 
 
+CGROUP_LIMITS = ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes")
+"""Where a container's memory limit is read (cgroup v2, v1); "max" or a huge value: none."""
+
+
 def physical_memory() -> int | None:
-    """The machine's physical memory, bytes (None where the OS does not say)."""
+    """The memory this process may use, bytes: the machine's physical memory, or a
+    container's smaller cgroup limit (None where the OS says neither)."""
     try:
-        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+        phys = int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
     except (AttributeError, ValueError, OSError):
-        return None
+        phys = None
+    for path in CGROUP_LIMITS:
+        try:
+            with open(path) as f:
+                limit = int(f.read().strip())
+        except (OSError, ValueError):
+            continue
+        if phys is None or limit < phys:
+            phys = limit
+    return phys
 
 
 def set_memory_budget(gb: float | None) -> None:
