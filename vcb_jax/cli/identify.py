@@ -174,7 +174,8 @@ def run_simulated(args, out) -> int:
 
     from vcb_jax.cli.config import noise_options
     from vcb_jax.crossing.schemes import check_dt
-    from vcb_jax.crossing.simulate import exit_time, n_steps_for, simulate
+    from vcb_jax.crossing.simulate import check_steps, exit_time, n_steps_for, simulate
+    from vcb_jax.fe.assembly import mesh
     from vcb_jax.fe.modal import mode_shapes, natural_frequencies
     from vcb_jax.identification import identify as idf
 
@@ -205,6 +206,8 @@ def run_simulated(args, out) -> int:
         t_end = exit_time(bridge.length, speed, float(vehicle.acceleration))
     n_t = n_steps_for(t_end, dt)
     basis = args.basis_modes if args.basis_modes is not None else sim_cfg.get("n_modes")
+    check_steps(n_t, dt, t_end, n_modes=mesh(bridge).n_free if basis is None else int(basis), what="vcb identify",
+                n_dof=mesh(bridge).n_free, spectrum_points=idf.fft_length(n_t, settings.pad, settings.n_fft))
     integrator = sim_cfg.get("integrator", "wilson")
     theta = float(sim_cfg.get("theta", 1.4))
     check_dt(dt, settings.f_max, integrator=integrator, theta=theta)  # before the crossing

@@ -1,4 +1,10 @@
-"""``vcb paper``: every study of the seed paper into PNG figures, JSON numbers and report.md."""
+"""``vcb paper``: every study of the seed paper into PNG figures, JSON numbers and report.md.
+
+Each finished study is committed with results.json and report.md at once
+(``studies.paper.run_paper``): an error or Ctrl-C keeps the studies done and the previous
+run's others, never half a study; ``--only`` updates the studies it runs and keeps the
+others' entries and files; results.json lists the files the folder's run owns.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from vcb_jax.cli import UsageError
+from vcb_jax.cli import UsageError, add_memory_budget
 
 
 def register(sub):
@@ -23,6 +29,7 @@ def register(sub):
     p.add_argument("--list", action="store_true", help="list the studies and groups, run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="print results.json to stdout")
+    add_memory_budget(p)
     p.set_defaults(func=run)
 
 
