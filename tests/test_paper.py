@@ -25,6 +25,7 @@ import pytest
 
 import vcb_jax as vcb
 from vcb_jax import batch, cli, presets
+from vcb_jax.io import jsonable
 from vcb_jax.studies import engine, paper
 from vcb_jax.studies.condition import invert_prestress
 
@@ -70,7 +71,7 @@ def test_every_study_has_its_figure_numbers_and_report_section(quick):
             assert f"![{f}]({f})" in report, f
         assert (out / f"{name}.json").exists()
         assert r["numbers"] and r["varied"], name
-        assert r["settings"] == json.loads(json.dumps(engine.jsonable(
+        assert r["settings"] == json.loads(json.dumps(jsonable(
             paper.settings_for(name, quick=True)))), name       # the parameters that made it
         assert f"(`{name}`)" in report
     assert data["meta"]["mode"] == "quick"
@@ -241,7 +242,7 @@ def test_check_verdicts():
     c = engine.check("x", [1.0, 2.01], [1.0, 2.0], tolerance=0.005, explanation="why")
     assert not c["agrees"] and c["explanation"] == "why"
     assert not engine.check("x", float("nan"), 1.0, tolerance=1.0)["agrees"]   # NaN never agrees
-    assert engine.jsonable({"a": np.float64("nan"), "b": np.arange(2)}) == {"a": None, "b": [0, 1]}
+    assert jsonable({"a": np.float64("nan"), "b": np.arange(2)}) == {"a": None, "b": [0, 1]}
 
 
 def test_disturbances_keep_their_spectral_density():

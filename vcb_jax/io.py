@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import shutil
 import signal
@@ -51,17 +52,23 @@ class OutputError(ValueError):
     """An output folder that cannot be used (the message names the path and the reason)."""
 
 
-def jsonable(obj):
-    """``json.dumps`` default: arrays and NumPy scalars as lists and numbers, tuples and sets as
-    lists, mappings as dicts, paths and anything else as strings."""
-    if hasattr(obj, "tolist"):
+def jsonable(obj, *, allow_nan: bool = False):
+    """``obj`` as JSON types, recursively: mappings as dicts with str keys, lists, tuples and
+    sets as lists, arrays and NumPy scalars as (nested lists of) Python numbers, str, int, bool
+    and None as they are, anything else as its str. Non-finite floats become None unless
+    ``allow_nan`` (then ``json`` writes them as NaN/Infinity, which strict readers refuse)."""
+    if obj is None or isinstance(obj, (str, bool, int)):
+        return obj
+    if isinstance(obj, float):
+        return float(obj) if allow_nan or math.isfinite(obj) else None
+    if hasattr(obj, "items"):
+        return {str(k): jsonable(v, allow_nan=allow_nan) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, set, frozenset)):
+        return [jsonable(v, allow_nan=allow_nan) for v in obj]
+    if hasattr(obj, "tolist") and not isinstance(obj, bytes):
         import numpy as np
 
-        return np.asarray(obj).tolist()
-    if isinstance(obj, (set, tuple, frozenset)):
-        return list(obj)
-    if hasattr(obj, "items"):
-        return dict(obj)
+        return jsonable(np.asarray(obj).tolist(), allow_nan=allow_nan)
     return str(obj)
 
 
@@ -93,8 +100,9 @@ def write_text(path, text: str) -> Path:
 
 
 def write_json(path, payload) -> Path:
-    """Write ``payload`` as indented JSON atomically (``jsonable`` for non-JSON types)."""
-    return write_text(path, json.dumps(payload, indent=2, default=jsonable) + "\n")
+    """Write ``jsonable(payload, allow_nan=True)`` as indented JSON atomically (non-finite
+    floats are kept: records read back with ``json.loads`` see NaN where a value is missing)."""
+    return write_text(path, json.dumps(jsonable(payload, allow_nan=True), indent=2) + "\n")
 
 
 @contextlib.contextmanager

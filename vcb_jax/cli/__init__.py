@@ -18,6 +18,7 @@ import tomllib
 from pathlib import Path
 
 from vcb_jax import io
+from vcb_jax.io import write_json as write_json  # the one JSON writer, for the commands
 
 COMMANDS = ("modes", "simulate", "identify", "paper", "fit", "montecarlo")
 
@@ -69,11 +70,6 @@ def scenario_from_args(args):
         return presets.get(name), {"simulation": {}, "roughness": {}}
     except ValueError as exc:
         raise UsageError(f"--preset: {exc}") from None
-
-
-def write_json(path: Path, payload) -> None:
-    """Write ``payload`` as JSON atomically (``vcb_jax.io.write_json``)."""
-    io.write_json(path, payload)
 
 
 def build_parser() -> argparse.ArgumentParser:

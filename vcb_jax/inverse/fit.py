@@ -214,7 +214,7 @@ def _intervals(opts: FitOptions, theta, cov, start, values):
 
 
 def _settings_record(opts: FitOptions, bridge, vehicle, rec: _Record, *, band, smooth_hz, sigma_f) -> dict:
-    """What made the fit, for FitResult.settings (JSON-ready after ``results.json_safe``)."""
+    """What made the fit, for FitResult.settings (JSON-ready after ``io.jsonable``)."""
     settings = opts.settings
     return {"params": list(opts.params), "loss": opts.loss, "roughness": describe_roughness(opts.roughness),
             "n_modes": opts.n_modes, "signal": opts.signal, "coarse": opts.coarse,

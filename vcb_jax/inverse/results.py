@@ -3,18 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
 from pathlib import Path
 
-import jax
 import numpy as np
 
 from vcb_jax.inverse.identifiability import Identifiability
 from vcb_jax.inverse.parameters import PARAMETERS, UNITS
+from vcb_jax.io import jsonable, write_json
 from vcb_jax.model import Bridge
 
-__all__ = ["FitStage", "FitResult", "json_safe"]
+__all__ = ["FitStage", "FitResult"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,11 +113,11 @@ class FitResult:
             "stages": [{"loss": s.loss, "history": [float(v) for v in s.history],
                         "path_theta": s.path.tolist(), "theta": s.theta.tolist(),
                         "covariance_theta": s.covariance.tolist(), "converged": bool(s.converged),
-                        "n_iter": s.n_iter, "wall_s": s.wall_s, "info": json_safe(s.info)}
+                        "n_iter": s.n_iter, "wall_s": s.wall_s, "info": jsonable(s.info)}
                        for s in self.stages],
             "identifiability": self.identifiability.to_dict(),
             "converged": bool(self.converged), "wall_s": self.wall_s,
-            "settings": json_safe(self.settings),
+            "settings": jsonable(self.settings),
         }
 
     def save(self, out_dir) -> list:
@@ -128,7 +126,7 @@ class FitResult:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         files = [out / "fit.json", out / "fit.npz"]
-        files[0].write_text(json.dumps(self.to_dict(), indent=2))
+        write_json(files[0], self.to_dict())
         arrays = {f"path_{i}_{s.loss}": s.path for i, s in enumerate(self.stages)}
         arrays |= {f"history_{i}_{s.loss}": np.asarray(s.history) for i, s in enumerate(self.stages)}
         arrays |= {"theta": self.theta, "covariance": self.covariance,
@@ -162,22 +160,3 @@ class FitResult:
         lines.append("  frequencies identified " + ", ".join(f"{v:.4f}" for v in self.frequencies_identified)
                      + " Hz; fitted model " + ", ".join(f"{v:.4f}" for v in self.frequencies_fitted) + " Hz")
         return "\n".join(lines)
-
-
-def json_safe(obj):
-    """``obj`` with every container, array and NumPy scalar turned into JSON types: dict keys
-    as str, arrays as nested lists, non-finite floats as None, anything else as its str."""
-    if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, (np.ndarray, jax.Array)):
-        return json_safe(np.asarray(obj).tolist())
-    if isinstance(obj, (np.floating, float)):
-        return float(obj) if math.isfinite(float(obj)) else None
-    if isinstance(obj, (np.integer, np.bool_)):
-        return obj.item()
-    if obj is None or isinstance(obj, (str, int, bool)):
-        return obj
-    return str(obj)
-

@@ -12,6 +12,7 @@ import numpy as np
 
 from vcb_jax import batch
 from vcb_jax.batch import Matching
+from vcb_jax.io import write_json
 from vcb_jax.montecarlo.plan import DEFAULT_TOLERANCE
 
 __all__ = ["MCResult", "save_runs", "load", "match_modes"]
@@ -126,7 +127,7 @@ class MCResult:
                             finite=self.finite, tolerance=np.float64(self.tolerance),
                             parameters=np.array(json.dumps(self.parameters)),
                             timings=np.array(json.dumps(self.timings)))
-        js.write_text(json.dumps(self.to_dict(), indent=2))
+        write_json(js, self.to_dict())
         return npz, js
 
 

@@ -18,7 +18,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from vcb_jax.studies.engine import jsonable, limit_blas_threads
+from vcb_jax.io import jsonable
+from vcb_jax.studies.engine import limit_blas_threads
 
 __all__ = ["Study", "STUDIES", "study", "in_paper_order", "run_study", "result", "new_figure", "save_figure",
            "settings_for", "thin", "fmt"]

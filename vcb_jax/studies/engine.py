@@ -38,11 +38,12 @@ import numpy as np
 
 from vcb_jax import batch
 from vcb_jax.batch import DT_REF, NoiseScaling, force_sigma_at, snr_at
+from vcb_jax.io import jsonable
 from vcb_jax.model import Bridge, Vehicle
 
 __all__ = ["DT_REF", "limit_blas_threads", "Case", "Records", "run_cases", "stack", "contact_models", "buckling",
            "buckles", "fe_frequencies", "identify_records", "identification_errors", "spectrum",
-           "snr_at", "force_sigma_at", "check", "jsonable", "progress"]
+           "snr_at", "force_sigma_at", "check", "progress"]
 
 SCALING = NoiseScaling.REFERENCE_DT
 """The studies' disturbance convention: levels defined at DT_REF."""
@@ -336,22 +337,3 @@ def check(statement, ours, paper=None, *, tolerance=None, agrees=None, explanati
     return dict(statement=statement, ours=jsonable(ours), paper=jsonable(paper),
                 tolerance=tolerance, unit=unit, agrees=bool(agrees),
                 explanation=explanation if not agrees else (explanation or ""))
-
-
-def jsonable(obj):
-    """Convert NumPy/JAX values (NaN -> None) to JSON-ready Python objects."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if hasattr(obj, "tolist") and not isinstance(obj, (str, bytes)):
-        return jsonable(np.asarray(obj).tolist())
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, (np.floating,)):
-        return jsonable(float(obj))
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    return obj

@@ -24,8 +24,9 @@ import time
 import traceback
 from pathlib import Path
 
+from vcb_jax.io import jsonable
 from vcb_jax.studies import STUDIES, run_study, settings_for
-from vcb_jax.studies.engine import jsonable, progress
+from vcb_jax.studies.engine import progress
 from vcb_jax.studies.report import write_report
 
 __all__ = ["STUDIES", "GROUPS", "run_study", "run_paper", "select", "settings_for"]
