@@ -17,7 +17,7 @@ import pytest
 import vcb_jax as vcb
 from vcb_jax import presets
 from vcb_jax.crossing.simulate import GRAVITY
-from vcb_jax.identification import core, measured, spectrum
+from vcb_jax.identification import core, measured, sampling, spectrum
 from vcb_jax.identification import identify as idf
 
 # ---------------------------------------------------------------------------------------
@@ -462,6 +462,33 @@ def test_measured_defects_are_repaired(tmp_path, record):
     assert np.ptp(np.diff(rec.t)) < 1e-9
     f = np.asarray(idf.identify_frequencies(rec.acc, s.bridge, s.vehicle, 4, dt=rec.dt))
     np.testing.assert_allclose(f, ref, rtol=2e-3)
+
+
+def test_one_sampling_rule_for_identify_fit_and_cleaning():
+    # Reference: the definition in identification/sampling.py: dt = median step rounded to 12
+    # significant digits, spread = (max - min step) / dt. Stamps printed with 6 decimals on a
+    # 2 ms grid carry ~1e-16 s round-off, so all three callers read dt = 0.002 exactly.
+    from vcb_jax.inverse.records import as_record
+
+    t = np.array([float(f"{k * 2e-3:.6f}") for k in range(200)])
+    a = np.sin(2 * np.pi * 3.0 * t)
+    s = sampling.sampling(t)
+    assert s.dt == 0.002 and s.spread < 1e-9
+    assert sampling.uniform_dt(t) == as_record((t, a))[2] == measured.clean(t, a).dt == 0.002
+    tj = t.copy()
+    tj[100] += 4e-9                            # steps 0.002 +- 4 ns: spread 4e-6 > 1e-6
+    assert sampling.sampling(tj).spread == pytest.approx(4e-6, rel=1e-6)
+    with pytest.raises(ValueError, match=r"t must increase uniformly .*allowed: <= 1e-06"):
+        sampling.uniform_dt(tj)
+    with pytest.raises(ValueError, match="increase uniformly"):
+        as_record((tj, a))
+    assert measured.clean(tj, a).notes == ()   # 4e-6 is below clean's uniform_tol (1e-3)
+    with pytest.raises(ValueError, match=r"t = 0.1975 s follows 0.198 s \(sample 100\)"):
+        sampling.sampling(np.r_[t[:100], 0.1975, t[101:]])
+    # a gap (a step > gap_factor x dt) is left out of the spread
+    tg = np.r_[t[:100], t[100:] + 0.01]
+    assert sampling.sampling(tg).spread == pytest.approx(5.0, rel=1e-9)
+    assert sampling.sampling(tg, gap_factor=1.5).spread < 1e-9
 
 
 def test_measured_errors(tmp_path, record):

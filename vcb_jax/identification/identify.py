@@ -36,6 +36,7 @@ from vcb_jax.identification.contact import contact_acceleration, contact_displac
 from vcb_jax.identification.core import Identification, identify_core
 from vcb_jax.identification.pairing import Pairs, line_scores, pair_peaks, select_lines, unpaired_mask
 from vcb_jax.identification.peaks import Peaks, find_peaks
+from vcb_jax.identification.sampling import uniform_dt
 from vcb_jax.identification.settings import Settings, concrete_dt
 from vcb_jax.identification.spans import band_limits, crossed_spans, pair_spacing
 from vcb_jax.identification.spectrum import Spectrum, amplitude_spectrum, window_lobe
@@ -100,18 +101,13 @@ def _settings_of(settings, overrides) -> Settings:
 
 
 def _raw_dt(x, dt, t) -> float:
-    """Sampling interval of a raw record, s: the mean step of ``t`` if given (same shape as
-    the record; every step > 0 and max step - min step <= 1e-6 x the mean step), else
-    ``dt``."""
+    """Sampling interval of a raw record, s: that of ``t`` if given (same shape as the record,
+    uniform: ``sampling.uniform_dt``), else ``dt``."""
     if t is not None:
         tt = np.asarray(t, dtype=float)
         if tt.shape != x.shape:
             raise ValueError(f"t has shape {tt.shape}, the record {x.shape}; they must match")
-        d = np.diff(tt)
-        if np.any(d <= 0) or np.ptp(d) > 1e-6 * np.mean(d):
-            raise ValueError("t is not uniformly increasing; resample first "
-                             "(vcb_jax.identification.measured.resample)")
-        return float(np.mean(d))
+        return uniform_dt(tt, source="t")
     if dt is not None:
         return concrete_dt(dt)
     raise ValueError("give dt or t with a raw record")

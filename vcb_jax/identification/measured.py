@@ -11,8 +11,9 @@ cleaning, in this order (each step that changes the data adds a note, issued as 
    runs are gaps too. A gap of at most ``max_gap`` seconds (from the last good sample before
    it to the first one after) is bridged by linear interpolation; a longer one is an error
    (cut the record there, or raise ``max_gap``);
-5. non-uniform time stamps (steps that differ from the median by more than ``uniform_tol``)
-   are resampled by linear interpolation onto a uniform grid at the median step;
+5. non-uniform time stamps (a spread of the steps that are not gaps, (max - min) / median
+   step as ``sampling.sampling`` defines it, above ``uniform_tol``) are resampled by linear
+   interpolation onto a uniform grid at the median step;
 6. "g" is converted with g = 9.81 m/s^2, and the mean is removed (a constant gravity offset
    and any sensor bias; the spectrum is detrended anyway, the note reports the offset).
 
@@ -29,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from vcb_jax.crossing.simulate import GRAVITY
+from vcb_jax.identification.sampling import sampling
 
 __all__ = ["Record", "MeasuredDataWarning", "read_csv", "clean", "resample", "UNITS"]
 
@@ -221,11 +223,7 @@ def clean(t, acc, *, units: str = "m/s2", max_gap: float = 0.05, gap_factor: flo
     a = np.where(np.isfinite(a), a, np.nan)
     if t.size < 16:
         raise ValueError(f"{source}: {t.size} usable rows; need >= 16")
-    d = np.diff(t)
-    if np.any(d <= 0):
-        k = int(np.argmax(d <= 0))
-        raise ValueError(f"{source}: time stamps must increase; t = {t[k + 1]:g} s follows {t[k]:g} s "
-                         f"(sample {k + 1})")
+    sampling(t, source=source)  # ValueError unless the stamps increase strictly
     good = np.isfinite(a)
     if not good.any():
         raise ValueError(f"{source}: no acceleration values")
@@ -233,8 +231,9 @@ def clean(t, acc, *, units: str = "m/s2", max_gap: float = 0.05, gap_factor: flo
     if first > 0 or last < len(a) - 1:
         _note(notes, f"{source}: trimmed {first} leading and {len(a) - 1 - last} trailing NaN sample(s)")
         t, a, good = t[first:last + 1], a[first:last + 1], good[first:last + 1]
-    # the median step, rounded to 12 digits (stamps are printed with finitely many digits)
-    dt0 = float(f"{float(np.median(np.diff(t))):.12g}")
+    # the median step and the spread of the steps that are not gaps (sampling.sampling)
+    base = sampling(t, gap_factor=gap_factor, source=source)
+    dt0, spread = base.dt, base.spread
     # gaps: spans between consecutive good samples longer than gap_factor x the median step
     tg = t[good]
     span = np.diff(tg)
@@ -248,15 +247,11 @@ def clean(t, acc, *, units: str = "m/s2", max_gap: float = 0.05, gap_factor: flo
         _note(notes, f"{source}: bridged {int(gap.sum())} gap(s) up to {span[gap].max():.3g} s "
                      f"({n_nan} NaN sample(s)) by linear interpolation")
     t_good, a_good = tg, a[good]
-    # uniformity of the steps that are not gaps, against the median step
-    steps = np.diff(t)
-    steps = steps[steps <= gap_factor * dt0]
-    spread = float(np.max(np.abs(steps - dt0)) / dt0) if steps.size else 0.0
     if spread > uniform_tol or gap.any():
         tu, au = resample(t_good, a_good, dt0)
         if spread > uniform_tol:
-            _note(notes, f"{source}: non-uniform time stamps (steps {np.min(np.diff(t)):.4g} to "
-                         f"{np.max(np.diff(t)):.4g} s); resampled to uniform dt = {dt0:.6g} s "
+            _note(notes, f"{source}: non-uniform time stamps (steps {base.min_step:.4g} to "
+                         f"{base.max_step:.4g} s); resampled to uniform dt = {dt0:.6g} s "
                          "by linear interpolation")
     else:
         tu, au = t_good, a_good

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from vcb_jax.crossing.simulate import Response
+from vcb_jax.identification.sampling import uniform_dt
 
 __all__ = ["as_record"]
 
@@ -18,8 +19,8 @@ def as_record(measured, dt=None):
             uniformly.
         dt: the expected sampling interval, s (None: not checked).
     Returns:
-        (t (n,) s with t[0] = 0, acc (n,) m/s^2, dt s): dt is the median sampling interval
-        rounded to 12 significant digits.
+        (t (n,) s with t[0] = 0, acc (n,) m/s^2, dt s): dt as ``identification.sampling``
+        defines it (the median step rounded to 12 significant digits).
     Raises:
         ValueError: a malformed record (names the cleaning or resampling step that fixes it),
             or ``dt`` disagreeing with the record's interval.
@@ -42,14 +43,7 @@ def as_record(measured, dt=None):
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(acc))):
         raise ValueError("measured t and vehicle_acc must be finite (clean the record first: "
                          "vcb_jax.identification.measured.clean)")
-    d = np.diff(t)
-    step = float(np.median(d))
-    if not step > 0 or np.any(d <= 0) or np.ptp(d) > 1e-6 * step:
-        raise ValueError("measured t must increase uniformly "
-                         "(resample first: vcb_jax.identification.measured.resample)")
+    step = uniform_dt(t, source="measured t")
     if dt is not None and abs(float(dt) - step) > 1e-9 * step:
         raise ValueError(f"dt = {dt!r} disagrees with the record's sampling interval {step:g} s")
-    # 12 significant digits: time stamps read back from text carry round-off in the last
-    # digits, and dt is a compile-time constant of the misfit (one compilation per value)
-    step = float(f"{step:.12g}")
     return t - t[0], acc, step
