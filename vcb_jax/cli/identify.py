@@ -3,7 +3,8 @@
 Simulated (default): the scenario's vehicle crosses its bridge (every mode, the preset's
 dt), the frequencies are identified blind from the body acceleration, from the contact-point
 acceleration recovered from it and from the bridge acceleration at the scenario's first
-probe, and printed beside the FE free-vibration frequencies and the paper's Table 1.
+probe, and printed beside the FE free-vibration frequencies and the paper's Table 1
+(``vcb_jax.scenario.identify_scenario`` runs it; this file parses, calls and prints).
 
 Measured: ``--measured FILE.csv --speed V --spans 55,85,...`` identifies a recorded body
 acceleration (cleaned by ``vcb_jax.identification.measured``) the same way.
@@ -23,13 +24,6 @@ import time
 import numpy as np
 
 from vcb_jax.cli import UsageError, add_scenario_options, output_folder, scenario_from_args
-
-# Errors vs the field test as the seed paper prints them (Table 1; docs/theory.md §7), %: FE free,
-# FE forced (vehicle). Used when the scenario's paper record has no "table1_errors".
-PAPER_TABLE1_ERRORS = {"jiubao": {1: (1.06, 0.72), 2: (7.93, 7.61), 3: (9.12, 8.14), 4: (3.55, 3.77)}}
-
-SIGNAL_LABELS = {"vehicle_acc": "FE forced (vehicle)", "contact_acc": "contact point",
-                 "bridge_acc": "FE forced (bridge)"}
 
 
 def register(sub):
@@ -97,28 +91,6 @@ def _check_positive(name, value):
         raise UsageError(f"{name} = {value!r} is out of range; allowed: > 0 (finite)")
 
 
-def _ident_json(ident):
-    pk, pr = ident.peaks, ident.pairs
-    v = np.asarray(pk.valid)
-    pv = np.asarray(pr.valid)
-    return {
-        "frequencies_hz": [None if not np.isfinite(f) else float(f) for f in np.asarray(ident.frequencies)],
-        "paired": bool(ident.paired),
-        "band_hz": np.asarray(ident.band).tolist(),
-        "pair_spacing_hz": np.asarray(ident.spacing).tolist(),
-        "masked_body_frequency_hz": None if not np.isfinite(float(ident.vehicle_frequency))
-        else float(ident.vehicle_frequency),
-        "peaks": [{"f_hz": float(f), "amplitude": float(a), "prominence": float(p)}
-                  for f, a, p in zip(np.asarray(pk.freq)[v], np.asarray(pk.amplitude)[v],
-                                     np.asarray(pk.prominence)[v])],
-        "pairs": [{"lower_hz": float(lo), "upper_hz": float(hi), "mean_hz": float(c), "score": float(s)}
-                  for lo, hi, c, s in zip(np.asarray(pr.lower)[pv], np.asarray(pr.upper)[pv],
-                                          np.asarray(pr.centre)[pv], np.asarray(pr.score)[pv])]
-        if bool(ident.paired) else [],
-        "unpaired_lines_hz": [float(f) for f in np.asarray(ident.unpaired) if np.isfinite(f)],
-    }
-
-
 def _fmt(v, spec="7.4f"):
     return f"{v:{spec}}" if v is not None and np.isfinite(v) else " " * (int(spec.split(".")[0]) - 3) + "n/a"
 
@@ -167,189 +139,62 @@ def _vehicle(args, base):
                                       acceleration=float(base.acceleration))
 
 
-def run_simulated(args, out) -> int:
-    """The main job on a simulated crossing: scenario, crossing, identification from three
-    records, Table 1, figures and identify.json. Long because it is a whole scenario runner
-    (options, crossing, disturbances, identification, report) that the library does not have yet."""
-    import jax
+def _options(args, cfg, settings):
+    """The library's ``ScenarioOptions`` from the flags, else the config's [simulation] and
+    [roughness] tables, else the defaults."""
+    from vcb_jax.scenario import RoughnessOptions, ScenarioOptions
 
-    from vcb_jax.crossing.simulate import exit_time, n_steps_for, simulate
-    from vcb_jax.fe.modal import mode_shapes, natural_frequencies
-    from vcb_jax.identification import identify as idf
+    sim_cfg, rough_cfg = dict(cfg.get("simulation", {})), dict(cfg.get("roughness", {}))
+    t_end = args.t_end
+    if t_end is None and args.length is None and "t_end" in sim_cfg:
+        t_end = float(sim_cfg["t_end"])
+    grade = args.grade if args.grade is not None else rough_cfg.get("grade")
+    if isinstance(grade, str) and grade.lower() == "none":
+        grade = None
+    roughness = None
+    if grade is not None:
+        roughness = RoughnessOptions(
+            grade=grade, coefficients=args.coefficients or rough_cfg.get("coefficients", "iso"),
+            band=tuple(rough_cfg.get("band", (0.01, 5.0))), n_harmonics=int(rough_cfg.get("n_harmonics", 3000)),
+            dx=float(rough_cfg.get("dx", 0.05)), method=rough_cfg.get("method", "harmonic"),
+            seed=int(rough_cfg["seed"]) if "seed" in rough_cfg and args.grade is None else None)
+    return ScenarioOptions(
+        t_end=t_end, length=args.length,
+        basis_modes=args.basis_modes if args.basis_modes is not None else sim_cfg.get("n_modes"),
+        integrator=sim_cfg.get("integrator", "wilson"), theta=float(sim_cfg.get("theta", 1.4)),
+        roughness=roughness, interference_dbw=args.interference_dbw, snr_db=args.snr_db,
+        seed=int(args.seed), n_modes=args.n_modes, settings=settings)
+
+
+def run_simulated(args, out) -> int:
+    """The main job on a simulated crossing (``vcb_jax.scenario.identify_scenario``): Table 1,
+    figures and identify.json."""
+    from vcb_jax.scenario import identify_scenario
 
     t_start = time.perf_counter()
-    timings = {}
     scenario, cfg = scenario_from_args(args)
     for flag in ("spans", "time_col", "acc_col"):
         if getattr(args, flag) is not None:
             raise UsageError(f"--{flag.replace('_', '-')} applies to --measured records only")
-    bridge = scenario.bridge
     vehicle = _vehicle(args, scenario.vehicle)
-    settings = _settings(args)
-    sim_cfg, rough_cfg = dict(cfg.get("simulation", {})), dict(cfg.get("roughness", {}))
-    dt = float(scenario.dt)
-    speed = float(vehicle.speed)
-    _check_positive("--length", args.length)
-    _check_positive("--t-end", args.t_end)
-    if args.t_end is not None:
-        t_end = args.t_end
-    elif args.length is not None:
-        t_end = exit_time(args.length, speed, float(vehicle.acceleration))
-        if not math.isfinite(t_end):
-            raise UsageError(f"the vehicle stops before running --length {args.length:g} m")
-    elif "t_end" in sim_cfg:
-        t_end = float(sim_cfg["t_end"])
-    else:
-        t_end = exit_time(bridge.length, speed, float(vehicle.acceleration))
-    n_t = n_steps_for(t_end, dt)
-    basis = args.basis_modes if args.basis_modes is not None else sim_cfg.get("n_modes")
-    integrator = sim_cfg.get("integrator", "wilson")
-    theta = float(sim_cfg.get("theta", 1.4))
-    probes = tuple(float(p) for p in scenario.probes)
-    if not probes:
-        probes = (bridge.length / 2,)
-
-    # roughness and disturbances
-    def keys():  # roughness, force, vehicle-record noise, bridge-record noise
-        return jax.random.split(jax.random.PRNGKey(int(args.seed)), 4)
-    grade = args.grade if args.grade is not None else rough_cfg.get("grade")
-    if isinstance(grade, str) and grade.lower() == "none":
-        grade = None
-    coefficients = args.coefficients or rough_cfg.get("coefficients", "iso")
-    rough_info = None
-    profile = None
-    if grade is not None:
-        from vcb_jax.roads.roughness import iso8608
-
-        k_rough = keys()[0]
-        if "seed" in rough_cfg and args.grade is None:
-            k_rough = jax.random.PRNGKey(int(rough_cfg["seed"]))
-        band = tuple(rough_cfg.get("band", (0.01, 5.0)))
-        n_h = int(rough_cfg.get("n_harmonics", 3000))
-        dx = float(rough_cfg.get("dx", 0.05))
-        method = rough_cfg.get("method", "harmonic")
-        x_end = speed * (t_end + 2 * dt) + 0.5 * float(vehicle.acceleration) * (t_end + 2 * dt) ** 2
-        profile = iso8608(k_rough, grade, x_end + 1.0, coefficients=coefficients, band=band,
-                          n_harmonics=n_h, dx=dx, method=method)
-        rough_info = dict(grade=grade, coefficients=coefficients, band_cycle_per_m=list(band),
-                          n_harmonics=n_h, dx_m=dx, method=method, length_m=x_end + 1.0)
-    force = None
-    if args.interference_dbw is not None:
-        from vcb_jax.roads.noise import interference_force
-
-        force = interference_force(keys()[1], args.interference_dbw, n_t)
-
-    _progress(f"simulating {scenario.name}: {n_t} steps of {dt:g} s ({t_end:.2f} s, "
-              f"{'every mode' if basis is None else f'{basis} modes + static correction'}"
-              f"{', roughness ' + str(grade) if grade else ', smooth road'})")
-    t0 = time.perf_counter()
-    res = simulate(bridge, vehicle, dt, roughness=profile, probes=probes, t_end=t_end,
-                   interference_force=force, n_modes=basis, integrator=integrator, theta=theta)
-    res.vehicle_acc.block_until_ready()
-    timings["simulate_s"] = time.perf_counter() - t0
-    if not bool(res.finite):
-        raise ValueError("the simulation blew up (non-finite response); reduce dt")
-    va = np.asarray(res.vehicle_acc)
-    ba = np.asarray(res.bridge_acc)[:, 0]
-    if args.snr_db is not None:
-        from vcb_jax.roads.noise import add_signal_noise
-
-        k = keys()
-        va = np.asarray(add_signal_noise(k[2], va, args.snr_db))
-        ba = np.asarray(add_signal_noise(k[3], ba, args.snr_db))
-
-    _progress("identifying from the vehicle, the contact point and the bridge")
-    t0 = time.perf_counter()
-    nm = args.n_modes
-    idents = {}
-    for sig, rec in (("vehicle_acc", va), ("contact_acc", va), ("bridge_acc", ba)):
-        idents[sig] = idf.identify(rec, bridge, vehicle, nm, signal=sig, dt=dt, settings=settings)
-        idents[sig].frequencies.block_until_ready()
-    ca = np.asarray(idf.contact_acceleration(va, dt, vehicle.mass, vehicle.stiffness, vehicle.damping,
-                                             lowpass_hz=2 * settings.f_max))
-    timings["identify_s"] = time.perf_counter() - t0
-    n_fe = max(nm, 4)
-    fe = np.asarray(natural_frequencies(bridge, n_fe))
-
-    table1 = dict(scenario.paper.get("table1", {}))
-    paper_errors = dict(scenario.paper.get("table1_errors", PAPER_TABLE1_ERRORS.get(scenario.name, {})))
-    ours = {s: np.asarray(idents[s].frequencies) for s in idents}
-    rows = []
-    for k in range(nm):
-        order = k + 1
-        r = {"order": order, "fe_free_hz": float(fe[k])}
-        for s in idents:
-            f = ours[s][k]
-            r[s + "_hz"] = None if not np.isfinite(f) else float(f)
-            r[s + "_error_vs_fe_free"] = None if not np.isfinite(f) else float(f / fe[k] - 1)
-        if order in table1:
-            test, p_free, p_bridge, p_vehicle = table1[order]
-            printed = paper_errors.get(order)
-            r["test_hz"] = test
-            r["fe_free_error_vs_test"] = float(fe[k] / test - 1)
-            for s in idents:
-                f = ours[s][k]
-                r[s + "_error_vs_test"] = None if not np.isfinite(f) else float(f / test - 1)
-            r["paper"] = {"test_hz": test, "fe_free_hz": p_free, "fe_forced_bridge_hz": p_bridge,
-                          "fe_forced_vehicle_hz": p_vehicle,
-                          "fe_free_error_vs_test": printed[0] / 100 if printed else abs(p_free / test - 1),
-                          "fe_forced_vehicle_error_vs_test": printed[1] / 100 if printed else abs(p_vehicle / test - 1),
-                          "errors": "as printed in the paper" if printed else "from its rounded values"}
-        rows.append(r)
-
+    run = identify_scenario(scenario, _options(args, cfg, _settings(args)), vehicle=vehicle,
+                            progress=_progress)
+    timings = dict(run.timings)
     if not args.no_figures:
         _progress("writing figures")
         t0 = time.perf_counter()
-        from vcb_jax.plotting import plots
-
-        t = np.asarray(res.t)
-        series = [("vehicle acc.", va, "m/s²"), ("contact-point acc.", ca, "m/s²"),
-                  (f"bridge acc. x = {probes[0]:g} m", ba, "m/s²")]
-        fig = plots.time_histories(t, series, x=np.asarray(res.x), bridge_end=bridge.length,
-                                   title=f"{scenario.name}: {speed:g} m/s, "
-                                         f"{'grade ' + str(grade) if grade else 'smooth road'}")
-        out.save_figure(fig, "time_histories.png")
-        panels = [(SIGNAL_LABELS[s] if s != "contact_acc" else "contact point", idents[s], "m/s²")
-                  for s in ("vehicle_acc", "contact_acc", "bridge_acc")]
-        fig = plots.spectra(panels, reference=fe, title=f"{scenario.name}: amplitude spectra, "
-                                                        "picked peaks and bifurcation pairs")
-        out.save_figure(fig, "spectra.png")
-        shapes = mode_shapes(bridge, n_fe)
-        fig = plots.mode_shapes(shapes, supports=bridge.support_x,
-                                title=f"{scenario.name}: lowest {n_fe} mode shapes")
-        out.save_figure(fig, "mode_shapes.png")
+        for name, fig in run.figures():
+            out.save_figure(fig, name)
         timings["figures_s"] = time.perf_counter() - t0
-
     timings["total_s"] = time.perf_counter() - t_start
-    sec = bridge.section
-    params = {
-        "bridge": {"spans_m": list(bridge.spans), "elements_per_span": bridge.elements_per_span,
-                   "prestress_n": float(bridge.prestress), "damping_ratio": float(bridge.damping_ratio),
-                   "section": {f.name: float(getattr(sec, f.name)) for f in dataclasses.fields(sec)}},
-        "vehicle": {"mass_kg": float(vehicle.mass), "stiffness_n_per_m": float(vehicle.stiffness),
-                    "damping_n_s_per_m": float(vehicle.damping),
-                    "damping_ratio": float(vehicle.damping_ratio), "speed_m_per_s": speed,
-                    "acceleration_m_per_s2": float(vehicle.acceleration),
-                    "frequency_hz": float(vehicle.frequency)},
-        "dt_s": dt, "t_end_s": float(t_end), "n_steps": n_t, "probes_m": list(probes),
-        "basis_modes": "all" if basis is None else int(basis), "integrator": integrator, "theta": theta,
-        "roughness": rough_info, "interference_dbw": args.interference_dbw, "snr_db": args.snr_db,
-        "seed": int(args.seed),
-        "identification": dataclasses.asdict(settings) | {"n_modes": nm},
-    }
-    result = {
-        "command": "identify", "scenario": scenario.name, "description": scenario.description,
-        "parameters": params, "fe_free_hz": fe.tolist(),
-        "identified": {s: _ident_json(idents[s]) for s in idents},
-        "table1": rows, "paper_source": scenario.paper.get("source"),
-        "timings_s": timings,
-    }
+    result = run.to_dict(timings)
     files = out.commit(result)
     result["files"] = [f.name for f in files]
     if args.json:
         print(json.dumps(result, indent=2, default=str))
         return 0
-    _print_table(scenario, rows, table1, fe, speed, vehicle)
+    _print_table(scenario, run.rows, dict(scenario.paper.get("table1", {})), run.fe,
+                 float(vehicle.speed), vehicle)
     print(f"timings: simulate {timings['simulate_s']:.1f} s, identify {timings['identify_s']:.1f} s"
           + (f", figures {timings['figures_s']:.1f} s" if "figures_s" in timings else "")
           + f", total {timings['total_s']:.1f} s")
@@ -411,6 +256,7 @@ def run_measured(args, out) -> int:
     from vcb_jax.identification import identify as idf
     from vcb_jax.identification.measured import MeasuredDataWarning, read_csv
     from vcb_jax.model import Vehicle
+    from vcb_jax.scenario import SIGNAL_LABELS
 
     t_start = time.perf_counter()
     if args.speed is None:
@@ -482,7 +328,7 @@ def run_measured(args, out) -> int:
         "record": {"n_rows": rec.n_raw, "n_samples": int(rec.acc.size), "dt_s": rec.dt,
                    "duration_s": float(rec.t[-1] - rec.t[0]), "offset_removed_m_per_s2": rec.offset,
                    "notes": list(rec.notes)},
-        "identified": {s: _ident_json(idents[s]) for s in idents},
+        "identified": {s: idf.identification_dict(idents[s]) for s in idents},
         "table": rows, "timings_s": {"total_s": time.perf_counter() - t_start},
     }
     files = out.commit(result)

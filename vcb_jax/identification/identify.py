@@ -45,7 +45,8 @@ __all__ = ["Settings", "Spectrum", "Peaks", "Pairs", "Identification", "SIGNALS"
            "amplitude_spectrum", "find_peaks", "pair_peaks", "line_scores", "unpaired_mask",
            "select_lines", "pair_spacing", "band_limits",
            "contact_acceleration", "contact_displacement", "contact_response",
-           "identify_core", "identify", "identify_frequencies", "window_lobe", "crossed_spans"]
+           "identify_core", "identify", "identify_frequencies", "identification_dict", "window_lobe",
+           "crossed_spans"]
 
 SIGNALS = ("vehicle_acc", "contact_acc", "bridge_acc")
 """Records ``identify`` can use: body acceleration, contact-point acceleration recovered
@@ -219,3 +220,27 @@ def identify_frequencies(record, bridge, vehicle=None, n_modes: int = 4, *,
     """The lowest ``n_modes`` bridge frequencies identified from a record, Hz (jnp array,
     ascending, NaN where a mode is not found). See ``identify`` for the arguments."""
     return identify(record, bridge, vehicle, n_modes, signal=signal, **kwargs).frequencies
+
+
+def identification_dict(ident) -> dict:
+    """An ``Identification`` as JSON-ready numbers: frequencies (None where not found), the
+    valid peaks and pairs, the unpaired lines."""
+    pk, pr = ident.peaks, ident.pairs
+    v = np.asarray(pk.valid)
+    pv = np.asarray(pr.valid)
+    return {
+        "frequencies_hz": [None if not np.isfinite(f) else float(f) for f in np.asarray(ident.frequencies)],
+        "paired": bool(ident.paired),
+        "band_hz": np.asarray(ident.band).tolist(),
+        "pair_spacing_hz": np.asarray(ident.spacing).tolist(),
+        "masked_body_frequency_hz": None if not np.isfinite(float(ident.vehicle_frequency))
+        else float(ident.vehicle_frequency),
+        "peaks": [{"f_hz": float(f), "amplitude": float(a), "prominence": float(p)}
+                  for f, a, p in zip(np.asarray(pk.freq)[v], np.asarray(pk.amplitude)[v],
+                                     np.asarray(pk.prominence)[v])],
+        "pairs": [{"lower_hz": float(lo), "upper_hz": float(hi), "mean_hz": float(c), "score": float(s)}
+                  for lo, hi, c, s in zip(np.asarray(pr.lower)[pv], np.asarray(pr.upper)[pv],
+                                          np.asarray(pr.centre)[pv], np.asarray(pr.score)[pv])]
+        if bool(ident.paired) else [],
+        "unpaired_lines_hz": [float(f) for f in np.asarray(ident.unpaired) if np.isfinite(f)],
+    }

@@ -30,7 +30,7 @@ def synthetic_record(bridge: Bridge, vehicle: Vehicle, dt: float, *, snr_db=None
     """
     from vcb_jax.crossing.simulate import simulate
     from vcb_jax.roads.noise import add_signal_noise
-    from vcb_jax.roads.roughness import iso8608
+    from vcb_jax.roads.roughness import iso8608, road_length
 
     profile = roughness
     if roughness is not None and not isinstance(roughness, Profile):
@@ -42,7 +42,7 @@ def synthetic_record(bridge: Bridge, vehicle: Vehicle, dt: float, *, snr_db=None
         elif isinstance(roughness, dict):
             grade, coeff = roughness.get("grade"), roughness.get("coefficients", "iso")
         T = bridge.length / float(vehicle.speed) if t_end is None else float(t_end)
-        profile = iso8608(jax.random.PRNGKey(seed), grade, float(vehicle.speed) * (T + 2 * dt) + 1.0,
+        profile = iso8608(jax.random.PRNGKey(seed), grade, road_length(T, dt, float(vehicle.speed)),
                           coefficients=coeff, band=spec[1])
     res = simulate(bridge, vehicle, dt, roughness=profile, n_modes=basis_modes, t_end=t_end)
     acc = res.vehicle_acc

@@ -29,6 +29,7 @@ from vcb_jax.roads.roughness import (
     fft_comb,
     profile_grid,
     reference_psd,
+    road_length,
 )
 
 __all__ = ["DEFAULT_TOLERANCE", "DEFAULT_BASIS_MODES", "SIGNALS", "SWEEPABLE", "MCPlan",
@@ -215,8 +216,7 @@ def _record(sc, vehicle, dt):
         raise ValueError(f"the vehicle stops before leaving the bridge (speed {v} m/s, "
                          f"acceleration {acc} m/s^2)")
     n_t = n_steps_for(t_end, dt)
-    x_end = v * (t_end + 2 * dt) + 0.5 * acc * (t_end + 2 * dt) ** 2
-    return t_end, n_t, x_end + 1.0, idf.crossed_spans(tuple(bridge.spans), v * n_t * dt)
+    return t_end, n_t, road_length(t_end, dt, v, acc), idf.crossed_spans(tuple(bridge.spans), v * n_t * dt)
 
 
 def _chunks(n, batch_size, n_dev):

@@ -74,7 +74,7 @@ import numpy as np
 from vcb_jax.model import Profile, concrete_float
 
 __all__ = ["iso8608", "harmonics", "variance", "psd", "reference_psd", "COEFFICIENTS", "N0",
-           "METHODS", "check_band", "check_dx", "check_method", "fft_comb", "profile_grid"]
+           "METHODS", "check_band", "check_dx", "check_method", "fft_comb", "profile_grid", "road_length"]
 
 N0 = 0.1
 """Reference spatial frequency of ISO 8608, cycle/m."""
@@ -362,6 +362,14 @@ def profile_grid(length, dx, n_max):
     L = _check_positive("length", length, "m")
     h = check_dx(dx, n_max)
     return int(math.ceil(L / h - 1e-9)) + 1, h
+
+
+def road_length(t_end, dt, speed, acceleration=0.0) -> float:
+    """The length of road profile a crossing of ``t_end`` s at step ``dt`` reads, m: the
+    distance covered by t_end + 2 dt (the collocation point of the last step lies beyond
+    t_end) at ``speed`` m/s and constant ``acceleration`` m/s^2, plus a 1 m margin."""
+    t = t_end + 2 * dt
+    return speed * t + 0.5 * acceleration * t**2 + 1.0
 
 
 def iso8608(key, grade, length, *, coefficients="iso", band=(0.01, 5.0), n_harmonics=3000,

@@ -1,0 +1,275 @@
+"""The main job on a simulated crossing: a scenario's vehicle crosses its bridge, and the bridge
+frequencies are identified blind from three records, beside the FE free vibration and the
+seed paper's Table 1 (docs/theory.md §7).
+
+``identify_scenario(scenario, options)`` runs it: the road (ISO 8608, optional), the
+disturbances (interference force on the body, signal noise on the records), the crossing
+(``crossing.simulate``), the identification from the body acceleration, the contact-point
+acceleration recovered from it and the bridge acceleration at the first probe
+(``identification.identify``), and the Table 1 rows. ``ScenarioRun`` holds every result;
+``to_dict`` is the identify.json payload and ``figures`` the three figures.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+
+import jax
+import numpy as np
+
+from vcb_jax.crossing.simulate import Response, exit_time, n_steps_for, simulate
+from vcb_jax.fe.modal import mode_shapes, natural_frequencies
+from vcb_jax.identification import identify as idf
+from vcb_jax.identification.settings import Settings
+from vcb_jax.model import Vehicle
+from vcb_jax.presets import Scenario
+from vcb_jax.roads.noise import add_signal_noise, interference_force
+from vcb_jax.roads.roughness import iso8608, road_length
+
+__all__ = ["RoughnessOptions", "ScenarioOptions", "ScenarioRun", "identify_scenario", "SIGNALS",
+           "SIGNAL_LABELS", "PAPER_TABLE1_ERRORS"]
+
+SIGNALS = ("vehicle_acc", "contact_acc", "bridge_acc")
+"""The three records identified, in this order."""
+
+SIGNAL_LABELS = {"vehicle_acc": "FE forced (vehicle)", "contact_acc": "contact point",
+                 "bridge_acc": "FE forced (bridge)"}
+
+# Errors vs the field test as the seed paper prints them (Table 1; docs/theory.md §7), %: FE free,
+# FE forced (vehicle). Used when the scenario's paper record has no "table1_errors".
+PAPER_TABLE1_ERRORS = {"jiubao": {1: (1.06, 0.72), 2: (7.93, 7.61), 3: (9.12, 8.14), 4: (3.55, 3.77)}}
+
+
+@dataclasses.dataclass(frozen=True)
+class RoughnessOptions:
+    """An ISO 8608 road (``roads.roughness.iso8608``)."""
+
+    grade: str                              # class "A" .. "H"
+    coefficients: str = "iso"               # "iso", "yang" or "pan"
+    band: tuple = (0.01, 5.0)               # wavenumber band, cycle/m
+    n_harmonics: int = 3000
+    dx: float = 0.05                        # grid step, m
+    method: str = "harmonic"                # or "fft"
+    seed: int | None = None                 # its own key (None: drawn from the run's seed)
+
+
+@dataclasses.dataclass(frozen=True)
+class ScenarioOptions:
+    """How the crossing is simulated, disturbed and identified."""
+
+    t_end: float | None = None              # record length, s
+    length: float | None = None             # running length, m (t_end from it; not with t_end)
+    basis_modes: int | None = None          # bridge modes kept (None: every mode)
+    integrator: str = "wilson"
+    theta: float = 1.4
+    roughness: RoughnessOptions | None = None   # None: smooth road
+    interference_dbw: float | None = None   # white interference force on the body, dBW
+    snr_db: float | None = None             # white noise on the two recorded accelerations, dB
+    seed: int = 0                           # keys of roughness, force and the two noises
+    n_modes: int = 4                        # frequencies identified
+    settings: Settings = dataclasses.field(default_factory=Settings)
+
+
+@dataclasses.dataclass(frozen=True)
+class ScenarioRun:
+    """What ``identify_scenario`` computed."""
+
+    scenario: Scenario
+    vehicle: Vehicle                        # the vehicle that crossed
+    options: ScenarioOptions
+    t_end: float                            # s
+    n_steps: int
+    probes: tuple                           # recorded bridge positions, m (first: bridge record)
+    response: Response
+    records: dict                           # signal -> (n_steps,) m/s^2 (noise included)
+    identified: dict                        # signal -> Identification
+    fe: np.ndarray                          # FE free-vibration frequencies, Hz (max(n_modes, 4))
+    rows: list                              # Table 1 rows (dicts, JSON-ready)
+    roughness: dict | None                  # the road's parameters as written (None: smooth)
+    timings: dict                           # simulate_s, identify_s
+
+    def parameters(self) -> dict:
+        """The parameters that made the run (JSON-ready)."""
+        bridge, vehicle, o = self.scenario.bridge, self.vehicle, self.options
+        sec = bridge.section
+        return {
+            "bridge": {"spans_m": list(bridge.spans), "elements_per_span": bridge.elements_per_span,
+                       "prestress_n": float(bridge.prestress), "damping_ratio": float(bridge.damping_ratio),
+                       "section": {f.name: float(getattr(sec, f.name)) for f in dataclasses.fields(sec)}},
+            "vehicle": {"mass_kg": float(vehicle.mass), "stiffness_n_per_m": float(vehicle.stiffness),
+                        "damping_n_s_per_m": float(vehicle.damping),
+                        "damping_ratio": float(vehicle.damping_ratio), "speed_m_per_s": float(vehicle.speed),
+                        "acceleration_m_per_s2": float(vehicle.acceleration),
+                        "frequency_hz": float(vehicle.frequency)},
+            "dt_s": float(self.scenario.dt), "t_end_s": float(self.t_end), "n_steps": self.n_steps,
+            "probes_m": list(self.probes),
+            "basis_modes": "all" if o.basis_modes is None else int(o.basis_modes),
+            "integrator": o.integrator, "theta": o.theta, "roughness": self.roughness,
+            "interference_dbw": o.interference_dbw, "snr_db": o.snr_db, "seed": int(o.seed),
+            "identification": dataclasses.asdict(o.settings) | {"n_modes": o.n_modes},
+        }
+
+    def to_dict(self, timings: dict | None = None) -> dict:
+        """The identify.json payload; ``timings`` (s) replaces the run's own when given."""
+        sc = self.scenario
+        return {
+            "command": "identify", "scenario": sc.name, "description": sc.description,
+            "parameters": self.parameters(), "fe_free_hz": self.fe.tolist(),
+            "identified": {s: idf.identification_dict(self.identified[s]) for s in self.identified},
+            "table1": self.rows, "paper_source": sc.paper.get("source"),
+            "timings_s": dict(self.timings if timings is None else timings),
+        }
+
+    def figures(self) -> list:
+        """[(file name, matplotlib figure)]: time histories, spectra with the picked peaks and
+        pairs, mode shapes."""
+        from vcb_jax.plotting import plots
+
+        sc, res, rec = self.scenario, self.response, self.records
+        grade = None if self.roughness is None else self.roughness["grade"]
+        series = [("vehicle acc.", rec["vehicle_acc"], "m/s²"),
+                  ("contact-point acc.", rec["contact_acc"], "m/s²"),
+                  (f"bridge acc. x = {self.probes[0]:g} m", rec["bridge_acc"], "m/s²")]
+        history = plots.time_histories(np.asarray(res.t), series, x=np.asarray(res.x),
+                                       bridge_end=sc.bridge.length,
+                                       title=f"{sc.name}: {float(self.vehicle.speed):g} m/s, "
+                                             f"{'grade ' + str(grade) if grade else 'smooth road'}")
+        panels = [(SIGNAL_LABELS[s], self.identified[s], "m/s²") for s in SIGNALS]
+        spectra = plots.spectra(panels, reference=self.fe, title=f"{sc.name}: amplitude spectra, "
+                                                                 "picked peaks and bifurcation pairs")
+        shapes = plots.mode_shapes(mode_shapes(sc.bridge, self.fe.size), supports=sc.bridge.support_x,
+                                   title=f"{sc.name}: lowest {self.fe.size} mode shapes")
+        return [("time_histories.png", history), ("spectra.png", spectra), ("mode_shapes.png", shapes)]
+
+
+def _check_positive(name, value, unit):
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} = {value!r} is out of range; allowed: > 0 {unit} (finite)")
+
+
+def _record_length(scenario, vehicle, o: ScenarioOptions) -> float:
+    """t_end, s: the option, else the time to run ``length``, else to leave the bridge."""
+    if o.t_end is not None and o.length is not None:
+        raise ValueError("give t_end or length, not both")
+    _check_positive("t_end", o.t_end, "s")
+    _check_positive("length", o.length, "m")
+    if o.t_end is not None:
+        return float(o.t_end)
+    speed, acc = float(vehicle.speed), float(vehicle.acceleration)
+    if o.length is not None:
+        t_end = exit_time(o.length, speed, acc)
+        if not math.isfinite(t_end):
+            raise ValueError(f"the vehicle stops before running length = {o.length:g} m")
+        return t_end
+    return exit_time(scenario.bridge.length, speed, acc)
+
+
+def table1_rows(scenario: Scenario, identified: dict, fe, n_modes: int) -> list:
+    """Table 1 rows: per order up to ``n_modes``, the FE free frequency, each record's identified frequency and
+    its error vs FE free and, where the paper has the order, vs the field test with the
+    paper's own values (its printed errors, else from its rounded values)."""
+    table1 = dict(scenario.paper.get("table1", {}))
+    paper_errors = dict(scenario.paper.get("table1_errors", PAPER_TABLE1_ERRORS.get(scenario.name, {})))
+    ours = {s: np.asarray(identified[s].frequencies) for s in identified}
+    rows = []
+    for k in range(n_modes):
+        order = k + 1
+        r = {"order": order, "fe_free_hz": float(fe[k])}
+        for s in identified:
+            f = ours[s][k]
+            r[s + "_hz"] = None if not np.isfinite(f) else float(f)
+            r[s + "_error_vs_fe_free"] = None if not np.isfinite(f) else float(f / fe[k] - 1)
+        if order in table1:
+            test, p_free, p_bridge, p_vehicle = table1[order]
+            printed = paper_errors.get(order)
+            r["test_hz"] = test
+            r["fe_free_error_vs_test"] = float(fe[k] / test - 1)
+            for s in identified:
+                f = ours[s][k]
+                r[s + "_error_vs_test"] = None if not np.isfinite(f) else float(f / test - 1)
+            r["paper"] = {"test_hz": test, "fe_free_hz": p_free, "fe_forced_bridge_hz": p_bridge,
+                          "fe_forced_vehicle_hz": p_vehicle,
+                          "fe_free_error_vs_test": printed[0] / 100 if printed else abs(p_free / test - 1),
+                          "fe_forced_vehicle_error_vs_test": printed[1] / 100 if printed else abs(p_vehicle / test - 1),
+                          "errors": "as printed in the paper" if printed else "from its rounded values"}
+        rows.append(r)
+    return rows
+
+
+def identify_scenario(scenario: Scenario, options: ScenarioOptions | None = None, *,
+                      vehicle: Vehicle | None = None,
+                      progress: Callable[[str], None] | None = None) -> ScenarioRun:
+    """Simulate ``scenario``'s crossing (at its dt, recording its probes, else midspan) with
+    ``options``, identify the bridge frequencies from the three records and tabulate them.
+
+    Args:
+        scenario: a ``presets.Scenario``.
+        options: ``ScenarioOptions`` (None: the defaults: smooth road, no disturbance, every mode).
+        vehicle: the vehicle that crosses (None: the scenario's).
+        progress: called with a one-line message before each stage.
+    Raises:
+        ValueError: a bad option (named, with its allowed range) before the crossing starts,
+            or a crossing that blows up (non-finite response).
+    """
+    o = ScenarioOptions() if options is None else options
+    if not isinstance(o, ScenarioOptions):
+        raise ValueError(f"options must be a ScenarioOptions, got {type(o).__name__}")
+    if not (isinstance(o.n_modes, (int, np.integer)) and not isinstance(o.n_modes, bool) and o.n_modes >= 1):
+        raise ValueError(f"n_modes = {o.n_modes!r} is out of range; allowed: integer >= 1")
+    say = progress or (lambda msg: None)
+    bridge = scenario.bridge
+    vehicle = scenario.vehicle if vehicle is None else vehicle
+    dt = float(scenario.dt)
+    t_end = _record_length(scenario, vehicle, o)
+    n_t = n_steps_for(t_end, dt)
+    probes = tuple(float(p) for p in scenario.probes) or (bridge.length / 2,)
+    # keys: roughness, interference force, vehicle-record noise, bridge-record noise
+    keys = jax.random.split(jax.random.PRNGKey(int(o.seed)), 4)
+    profile, rough_info = None, None
+    if o.roughness is not None:
+        r = o.roughness
+        length = road_length(t_end, dt, float(vehicle.speed), float(vehicle.acceleration))
+        key = keys[0] if r.seed is None else jax.random.PRNGKey(int(r.seed))
+        profile = iso8608(key, r.grade, length, coefficients=r.coefficients, band=r.band,
+                          n_harmonics=r.n_harmonics, dx=r.dx, method=r.method)
+        rough_info = dict(grade=r.grade, coefficients=r.coefficients, band_cycle_per_m=list(r.band),
+                          n_harmonics=r.n_harmonics, dx_m=r.dx, method=r.method, length_m=length)
+    force = None if o.interference_dbw is None else interference_force(keys[1], o.interference_dbw, n_t)
+    grade = None if o.roughness is None else o.roughness.grade
+    say(f"simulating {scenario.name}: {n_t} steps of {dt:g} s ({t_end:.2f} s, "
+        f"{'every mode' if o.basis_modes is None else f'{o.basis_modes} modes + static correction'}"
+        f"{', roughness ' + str(grade) if grade else ', smooth road'})")
+    timings = {}
+    t0 = time.perf_counter()
+    res = simulate(bridge, vehicle, dt, roughness=profile, probes=probes, t_end=t_end,
+                   interference_force=force, n_modes=o.basis_modes, integrator=o.integrator,
+                   theta=o.theta)
+    res.vehicle_acc.block_until_ready()
+    timings["simulate_s"] = time.perf_counter() - t0
+    if not bool(res.finite):
+        raise ValueError("the simulation blew up (non-finite response); reduce dt")
+    va = np.asarray(res.vehicle_acc)
+    ba = np.asarray(res.bridge_acc)[:, 0]
+    if o.snr_db is not None:
+        va = np.asarray(add_signal_noise(keys[2], va, o.snr_db))
+        ba = np.asarray(add_signal_noise(keys[3], ba, o.snr_db))
+
+    say("identifying from the vehicle, the contact point and the bridge")
+    t0 = time.perf_counter()
+    identified = {}
+    for sig, rec in zip(SIGNALS, (va, va, ba)):
+        identified[sig] = idf.identify(rec, bridge, vehicle, o.n_modes, signal=sig, dt=dt,
+                                       settings=o.settings)
+        identified[sig].frequencies.block_until_ready()
+    ca = np.asarray(idf.contact_acceleration(va, dt, vehicle.mass, vehicle.stiffness, vehicle.damping,
+                                             lowpass_hz=2 * o.settings.f_max))
+    timings["identify_s"] = time.perf_counter() - t0
+    fe = np.asarray(natural_frequencies(bridge, max(o.n_modes, 4)))
+    return ScenarioRun(scenario=scenario, vehicle=vehicle, options=o, t_end=float(t_end), n_steps=n_t,
+                       probes=probes, response=res,
+                       records={"vehicle_acc": va, "contact_acc": ca, "bridge_acc": ba},
+                       identified=identified, fe=fe, rows=table1_rows(scenario, identified, fe, o.n_modes),
+                       roughness=rough_info, timings=timings)
