@@ -230,17 +230,22 @@ def test_identifiability_on_jiubao():
     assert rep2.identifiable[0] and abs(rep2.shift_bins[0, 0]) > 2.0
 
 
-def test_spectral_jacobian_matches_finite_differences():
-    # Forward-mode JVPs through contact_model (eigh, static correction) and the Wilson-theta
-    # scan against central differences of the same residuals (h = 1e-4 in theta: truncation
-    # ~h^2 |r'''| ~ 1e-8, round-off ~1e-13 / h ~ 1e-9, relative to |J| ~ 1: tol 1e-5). J does
-    # not depend on the measured record, so a chirp stands in for it (no simulation to compile).
+def small_misfit():
+    """A two-span misfit of a 6 s chirp (no simulated record) and a theta away from the start."""
     b0 = vcb.Bridge(spans=(55.0, 85.0), section=DESIGN.section, elements_per_span=4,
                     prestress=PAPER_P0)
     t = np.arange(1501) * 4e-3
     chirp = 1e-3 * np.sin(2 * np.pi * (0.5 * t + 0.3 * t**2))
     mis = F.spectral_misfit((t, chirp), b0, VEH, basis_modes=6, band=(0.5, 5.0))
-    th = np.array([math.log(0.3), math.log(0.85)])
+    return mis, np.array([math.log(0.3), math.log(0.85)])
+
+
+def test_spectral_jacobian_matches_finite_differences():
+    # Forward-mode JVPs through contact_model (eigh, static correction) and the Wilson-theta
+    # scan against central differences of the same residuals (h = 1e-4 in theta: truncation
+    # ~h^2 |r'''| ~ 1e-8, round-off ~1e-13 / h ~ 1e-9, relative to |J| ~ 1: tol 1e-5). J does
+    # not depend on the measured record, so a chirp stands in for it (no simulation to compile).
+    mis, th = small_misfit()
     r, J = (np.asarray(a) for a in mis.residuals_and_jacobian(th))
     assert np.linalg.norm(J[:, 0]) > 0.1 and np.linalg.norm(J[:, 1]) > 0.1
     for j in range(2):
@@ -250,6 +255,21 @@ def test_spectral_jacobian_matches_finite_differences():
         rm = np.asarray(mis.residuals_and_jacobian(th - e)[0])
         fd = (rp - rm) / 2e-4
         assert np.linalg.norm(J[:, j] - fd) <= 1e-5 * np.linalg.norm(fd), j
+
+
+def test_misfit_executables_live_in_the_batch_cache():
+    # The fit's crossings compile through batch.compiled, the batch engine's one cache: a
+    # rescaled misfit of the same shapes (what each fit stage builds) reuses the executable
+    # (one hit, no miss) and gives the same residuals (theta = th + I @ 0 = 0 + I @ th exactly).
+    from vcb_jax import batch
+
+    mis, th = small_misfit()
+    r = np.asarray(mis.residuals_and_jacobian(th)[0])
+    before = batch.cache_info()
+    u = np.asarray(mis.scaled(th, np.eye(2)).residuals_and_jacobian(np.zeros(2))[0])
+    after = batch.cache_info()
+    assert (after.hits, after.misses) == (before.hits + 1, before.misses)
+    np.testing.assert_array_equal(u, r)
 
 
 # ---------------------------------------------------------------------------------------

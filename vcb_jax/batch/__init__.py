@@ -2,7 +2,8 @@
 
 ``engine``: the static ``Plan``, the per-sample ``Inputs``, the vmapped and sharded kernel and
 its executables (``executable``, ``run``); ``cache``: the one cache of contact models,
-buckling loads and executables (``cache_info``, ``clear_cache``); ``disturbances``: which
+buckling loads and executables, the fit's included (``compiled``, ``cache_info``,
+``clear_cache``); ``disturbances``: which
 record a disturbance level refers to (``NoiseScaling``); ``matching``: assigning identified
 lines to FE modes (``match_modes``, ``rule="nearest"`` or ``"greedy"``).
 """
@@ -15,6 +16,7 @@ from vcb_jax.batch.cache import (
     cache_info,
     cached_models,
     clear_cache,
+    compiled,
     contact_model_for,
 )
 from vcb_jax.batch.disturbances import DT_REF, NoiseScaling, force_sigma_at, snr_at, white_force
@@ -40,6 +42,6 @@ from vcb_jax.batch.matching import RULES, Matching, match_modes
 __all__ = ["AXIS", "HISTORIES", "RoadDraw", "Identify", "Plan", "Inputs", "Outputs", "sample",
            "split_key", "sample_keys", "make_mesh", "place", "executable", "to_host", "run",
            "CacheInfo", "bridge_key", "build_contact_model", "contact_model_for",
-           "cached_models", "buckling_load_for", "cache_info", "clear_cache", "DT_REF",
+           "cached_models", "buckling_load_for", "compiled", "cache_info", "clear_cache", "DT_REF",
            "NoiseScaling", "force_sigma_at", "snr_at", "white_force", "RULES", "Matching",
            "match_modes"]

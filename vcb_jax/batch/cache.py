@@ -9,7 +9,8 @@ recently used entry of a kind is dropped when its kind is full):
   eigen-analysis stays out of the batched kernel, which keeps that kernel small);
 * buckling loads (``buckling_load_for``), one per distinct section and mesh;
 * compiled executables of ``engine`` (``executable_for``), one per plan, device set and input
-  shapes.
+  shapes, and of any other jitted function run through ``compiled`` (the fit's spectral
+  misfit), one per function, static arguments and argument structure, shapes and dtypes.
 
 A bridge is identified by ``bridge_key``: its spans, mesh, section leaves, damping ratio and
 (for the models) prestress, as Python floats. A recomputed entry equals the dropped one bit
@@ -24,13 +25,14 @@ from collections import OrderedDict
 from typing import NamedTuple
 
 import jax
+import numpy as np
 
 from vcb_jax.crossing.simulate import ContactModel, contact_model
 from vcb_jax.fe.modal import buckling_load
 
 __all__ = ["MAX_MODELS", "MAX_BUCKLING_LOADS", "MAX_EXECUTABLES", "CacheInfo", "bridge_key",
            "build_contact_model", "contact_model_for", "cached_models", "buckling_load_for",
-           "executable_for", "cache_info", "clear_cache"]
+           "executable_for", "compiled", "cache_info", "clear_cache"]
 
 MAX_MODELS = 128
 """Contact models kept (a Jiubao model with 20 modes is ~0.1 MB)."""
@@ -132,6 +134,20 @@ def buckling_load_for(bridge) -> float:
 def executable_for(key: tuple, build):
     """The compiled executable of ``key`` (hashable), ``build()`` on a miss; for ``engine``."""
     return _STORE.get(_Kind.EXECUTABLE, key, build)
+
+
+def compiled(fn, *args, **static):
+    """``jax.jit(fn, static_argnames=static)(*args, **static)`` with its executable in this
+    cache: compiled ahead of time once per function, static values (hashable) and argument
+    structure, shapes, dtypes and weak types; the same program as the jitted call, so the
+    same numbers."""
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    avals = tuple((type(x).__name__, np.shape(x), str(np.result_type(x)), getattr(x, "weak_type", None))
+                  for x in leaves)
+    key = ("jit", fn, tuple(sorted(static.items())), tree, avals)
+    exe = _STORE.get(_Kind.EXECUTABLE, key, lambda: jax.jit(fn, static_argnames=tuple(static))
+                     .lower(*args, **static).compile())
+    return exe(*args)
 
 
 def cache_info() -> CacheInfo:

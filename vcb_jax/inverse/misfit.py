@@ -32,6 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vcb_jax.batch import compiled
 from vcb_jax.crossing.simulate import contact_model, crossing
 from vcb_jax.identification import identify as idf
 from vcb_jax.inverse.parameters import PARAMETERS, bridge_at, check_params, check_start, free_mask
@@ -92,9 +93,6 @@ def _residuals(u, args: SpectralArgs, st: SpectralStatic):
     return 0.5 * (jnp.log(p + args.noise) - args.log_meas)
 
 
-_residuals_jit = jax.jit(_residuals, static_argnames=("st",))
-
-
 def _rj(u, args, st):
     """Residuals and their Jacobian (n_bins, 2) in u by forward mode: one JVP per free
     parameter through the whole Wilson-theta scan (no checkpointed reverse pass)."""
@@ -102,9 +100,6 @@ def _rj(u, args, st):
     fun = functools.partial(_residuals, args=args, st=st)
     r, J = jax.vmap(lambda v: jax.jvp(fun, (u,), (v,)), out_axes=(None, 1))(basis)
     return r, J
-
-
-_rj_jit = jax.jit(_rj, static_argnames=("st",))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,7 +124,7 @@ class SpectralMisfit:
     def residuals(self, theta):
         """Residuals r_k at theta = (log ks/ks0, log P/P0) (the fixed entry is ignored); on a
         ``scaled`` misfit the argument is u, theta = ref + scale @ u."""
-        return _residuals_jit(jnp.asarray(theta, jnp.float64), self.args, self.st)
+        return compiled(_residuals, jnp.asarray(theta, jnp.float64), self.args, st=self.st)
 
     def loss(self, theta) -> float:
         """mean r_k^2 at theta."""
@@ -138,7 +133,7 @@ class SpectralMisfit:
     def residuals_and_jacobian(self, theta):
         """(r (n_bins,), dr/dtheta (n_bins, 2)) by forward mode through the scan (on a
         ``scaled`` misfit: at u, and dr/du)."""
-        return _rj_jit(jnp.asarray(theta, jnp.float64), self.args, self.st)
+        return compiled(_rj, jnp.asarray(theta, jnp.float64), self.args, st=self.st)
 
     def scaled(self, ref, scale) -> SpectralMisfit:
         """The same misfit in u, theta = ref + scale @ u (scale (2, 2); same shapes: no
