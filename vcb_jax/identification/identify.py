@@ -39,6 +39,7 @@ from vcb_jax.identification.contact import contact_acceleration, contact_displac
 from vcb_jax.identification.core import Identification, identify_core
 from vcb_jax.identification.pairing import Pairs, line_scores, pair_peaks, select_lines, unpaired_mask
 from vcb_jax.identification.peaks import Peaks, find_peaks
+from vcb_jax.identification.sampling import uniform_dt
 from vcb_jax.identification.settings import Settings, concrete_dt
 from vcb_jax.identification.spans import band_limits, crossed_spans, pair_spacing
 from vcb_jax.identification.spectrum import Spectrum, amplitude_spectrum, fft_length, window_lobe
@@ -47,8 +48,8 @@ __all__ = ["Settings", "Spectrum", "Peaks", "Pairs", "Identification", "SIGNALS"
            "amplitude_spectrum", "find_peaks", "pair_peaks", "line_scores", "unpaired_mask",
            "select_lines", "pair_spacing", "band_limits",
            "contact_acceleration", "contact_displacement", "contact_response",
-           "identify_core", "identify", "identify_frequencies", "window_lobe", "crossed_spans",
-           "fft_length"]
+           "identify_core", "identify", "identify_frequencies", "identification_dict", "window_lobe",
+           "crossed_spans", "fft_length"]
 
 SIGNALS = ("vehicle_acc", "contact_acc", "bridge_acc")
 """Records ``identify`` can use: body acceleration, contact-point acceleration recovered
@@ -104,18 +105,13 @@ def _settings_of(settings, overrides) -> Settings:
 
 
 def _raw_dt(x, dt, t) -> float:
-    """Sampling interval of a raw record, s: the mean step of ``t`` if given (same shape as
-    the record; every step > 0 and max step - min step <= 1e-6 x the mean step), else
-    ``dt``."""
+    """Sampling interval of a raw record, s: that of ``t`` if given (same shape as the record,
+    uniform: ``sampling.uniform_dt``), else ``dt``."""
     if t is not None:
         tt = np.asarray(t, dtype=float)
         if tt.shape != x.shape:
             raise ValueError(f"t has shape {tt.shape}, the record {x.shape}; they must match")
-        d = np.diff(tt)
-        if np.any(d <= 0) or np.ptp(d) > 1e-6 * np.mean(d):
-            raise ValueError("t is not uniformly increasing; resample first "
-                             "(vcb_jax.identification.measured.resample)")
-        return float(np.mean(d))
+        return uniform_dt(tt, source="t")
     if dt is not None:
         return concrete_dt(dt)
     raise ValueError("give dt or t with a raw record")
@@ -225,3 +221,27 @@ def identify_frequencies(record, bridge, vehicle=None, n_modes: int = 4, *,
     """The lowest ``n_modes`` bridge frequencies identified from a record, Hz (jnp array,
     ascending, NaN where a mode is not found). See ``identify`` for the arguments."""
     return identify(record, bridge, vehicle, n_modes, signal=signal, **kwargs).frequencies
+
+
+def identification_dict(ident) -> dict:
+    """An ``Identification`` as JSON-ready numbers: frequencies (None where not found), the
+    valid peaks and pairs, the unpaired lines."""
+    pk, pr = ident.peaks, ident.pairs
+    v = np.asarray(pk.valid)
+    pv = np.asarray(pr.valid)
+    return {
+        "frequencies_hz": [None if not np.isfinite(f) else float(f) for f in np.asarray(ident.frequencies)],
+        "paired": bool(ident.paired),
+        "band_hz": np.asarray(ident.band).tolist(),
+        "pair_spacing_hz": np.asarray(ident.spacing).tolist(),
+        "masked_body_frequency_hz": None if not np.isfinite(float(ident.vehicle_frequency))
+        else float(ident.vehicle_frequency),
+        "peaks": [{"f_hz": float(f), "amplitude": float(a), "prominence": float(p)}
+                  for f, a, p in zip(np.asarray(pk.freq)[v], np.asarray(pk.amplitude)[v],
+                                     np.asarray(pk.prominence)[v])],
+        "pairs": [{"lower_hz": float(lo), "upper_hz": float(hi), "mean_hz": float(c), "score": float(s)}
+                  for lo, hi, c, s in zip(np.asarray(pr.lower)[pv], np.asarray(pr.upper)[pv],
+                                          np.asarray(pr.centre)[pv], np.asarray(pr.score)[pv])]
+        if bool(ident.paired) else [],
+        "unpaired_lines_hz": [float(f) for f in np.asarray(ident.unpaired) if np.isfinite(f)],
+    }
