@@ -16,7 +16,7 @@ from vcb_jax.fe.assembly import locate, mesh
 from vcb_jax.fe.modal import modes
 from vcb_jax.model import Bridge, Profile
 
-__all__ = ["ContactModel", "contact_model", "contact_shapes", "probe_shapes", "profile_at"]
+__all__ = ["ContactModel", "contact_model", "residual_flexibility", "contact_shapes", "probe_shapes", "profile_at"]
 
 
 @jax.tree_util.register_dataclass
@@ -52,8 +52,7 @@ def contact_model(bridge: Bridge, n_modes: int | None = None, correction: bool =
     pad = jnp.concatenate([shapes, jnp.zeros((1, m))])  # row n_free = support (zero)
     phi_elem = pad[ms.element_free]
     if correction and m < ms.n_free:
-        flex = jnp.linalg.inv(md.stiffness) - (shapes / md.omega[:m] ** 2) @ shapes.T
-        flex = jnp.pad(0.5 * (flex + flex.T), ((0, 1), (0, 1)))
+        flex = _flexibility(md, m)
         ef = ms.element_free
         rho_elem = flex[ef[:, :, None], ef[:, None, :]]
     else:
@@ -61,6 +60,23 @@ def contact_model(bridge: Bridge, n_modes: int | None = None, correction: bool =
     return ContactModel(omega2=md.omega[:m] ** 2, damping=md.damping[:m], phi_elem=phi_elem,
                         rho_elem=rho_elem, node_x=jnp.asarray(ms.node_x),
                         lengths=jnp.asarray(ms.lengths))
+
+
+def _flexibility(md, m):
+    """(n_free + 1)^2 static flexibility of the modes above m (last row and column: supports, 0)."""
+    shapes = md.shapes[:, :m]
+    flex = jnp.linalg.inv(md.stiffness) - (shapes / md.omega[:m] ** 2) @ shapes.T
+    return jnp.pad(0.5 * (flex + flex.T), ((0, 1), (0, 1)))
+
+
+def residual_flexibility(bridge: Bridge, n_modes: int | None = None, correction: bool = True):
+    """(n_free + 1, n_free + 1) static flexibility of the omitted modes between any two free
+    DOFs (docs/theory.md §3), m/N, for contacts in different elements; None when every mode is
+    kept or ``correction`` is off (no correction needed or wanted)."""
+    ms = mesh(bridge)
+    if not correction or n_modes is None or n_modes >= ms.n_free:
+        return None
+    return _flexibility(modes(bridge), n_modes)
 
 
 def contact_shapes(cm: ContactModel, x):

@@ -29,12 +29,21 @@ import jax.numpy as jnp
 import numpy as np
 
 from vcb_jax.crossing.adjoint import scan_adjoint, scan_autodiff
-from vcb_jax.crossing.contact import ContactModel, contact_model, contact_shapes, probe_shapes, profile_at
+from vcb_jax.crossing.axles import crossing_axles
+from vcb_jax.crossing.contact import (
+    ContactModel,
+    contact_model,
+    contact_shapes,
+    probe_shapes,
+    profile_at,
+    residual_flexibility,
+)
 from vcb_jax.crossing.kernel import GRAVITY, KernelParams, Layout, SchemeRows, default_block
 from vcb_jax.crossing.schemes import scheme
 from vcb_jax.fe.assembly import mesh
 from vcb_jax.fe.modal import check_prestress
 from vcb_jax.model import Bridge, Profile, Vehicle, concrete_float
+from vcb_jax.vehicles import AnyVehicle, is_multi, vehicle_matrices
 
 __all__ = ["simulate", "Response", "ContactModel", "contact_model", "crossing", "n_steps_for",
            "exit_time", "default_block", "GRAVITY", "cache_info", "clear_cache"]
@@ -172,6 +181,53 @@ def _simulate(bridge, vehicle, dt, theta, profile, interference_force, probes, *
                     integrator=integrator, theta=theta, block=block, adjoint=adjoint)
 
 
+def _axles(cm, flex, element_free, vehicle, dt, theta, profile, probes, approach, *, n_steps, integrator, block):
+    """``crossing_axles`` of any vehicle as a ``Response`` (axis n_axles / n_dof last)."""
+    vm = vehicle_matrices(vehicle)
+    t, xf, h = crossing_axles(cm, flex, element_free, vm, vehicle.speed, vehicle.acceleration, dt,
+                              n_steps=n_steps, profile=profile, probes=probes, approach=approach,
+                              integrator=integrator, theta=theta, block=block)
+    finite = jnp.all(jnp.isfinite(h.y)) & jnp.all(jnp.isfinite(h.probes))
+    y, yd, ydd = h.y[:, 0], h.y[:, 1], h.y[:, 2]
+    # each tyre acts on its own DOF, whose equation of motion gives the tyre force at t
+    tyre = (ydd @ vm.mass.T + yd @ vm.damping.T + y @ vm.stiffness.T)[:, jnp.array(vm.contact_dof)]
+    return Response(t=t, x=xf[:, None] - jax.lax.stop_gradient(vm.offsets)[None, :], vehicle_disp=y,
+                    vehicle_vel=yd, vehicle_acc=ydd, contact_force=-(vm.static_load + tyre),
+                    bridge_disp=h.probes[:, 0], bridge_vel=h.probes[:, 1], bridge_acc=h.probes[:, 2],
+                    probes=jnp.reshape(probes, (-1,)), finite=finite)
+
+
+def _squeeze(r: Response) -> Response:
+    """A single ``Vehicle``'s (n_t,) shapes from the multi-contact kernel's (n_t, 1)."""
+    one = ("x", "vehicle_disp", "vehicle_vel", "vehicle_acc", "contact_force")
+    return dataclasses.replace(r, **{k: getattr(r, k)[:, 0] for k in one})
+
+
+@functools.partial(jax.jit, static_argnames=("n_steps", "integrator", "block"))
+def _axles_jit(cm, flex, vehicle, dt, theta, profile, probes, approach, *, n_steps, integrator, block):
+    ef = None if flex is None else flex[1]
+    return _axles(cm, None if flex is None else flex[0], ef, vehicle, dt, theta, profile, probes, approach,
+                  n_steps=n_steps, integrator=integrator, block=block)
+
+
+@functools.partial(jax.jit, static_argnames=("n_steps", "n_modes", "correction", "integrator", "block"))
+def _simulate_axles(bridge, vehicle, dt, theta, profile, probes, approach, *, n_steps, n_modes, correction,
+                    integrator, block):
+    cm = contact_model(bridge, n_modes, correction)
+    flex = residual_flexibility(bridge, n_modes, correction)
+    return _axles(cm, flex, mesh(bridge).element_free, vehicle, dt, theta, profile, probes, approach,
+                  n_steps=n_steps, integrator=integrator, block=block)
+
+
+@functools.lru_cache(maxsize=16)
+def _prepared_flex(treedef, leaf_bytes, n_modes, correction):
+    """(residual flexibility, element_free) of a concrete bridge, or None (``_prepared``'s twin)."""
+    leaves = [np.frombuffer(b, dtype=np.float64).reshape(shape) for b, shape in leaf_bytes]
+    bridge = jax.tree_util.tree_unflatten(treedef, leaves)
+    flex = residual_flexibility(bridge, n_modes, correction)
+    return None if flex is None else (flex, jnp.asarray(mesh(bridge).element_free))
+
+
 _crossing_jit = jax.jit(crossing, static_argnames=("n_steps", "integrator", "block", "adjoint"))
 _contact_model_jit = jax.jit(contact_model, static_argnames=("n_modes", "correction"))
 
@@ -224,10 +280,10 @@ def _require_finite(name, value):
         raise ValueError(f"{name} contains non-finite values (NaN or inf)")
 
 
-def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None = None,
+def simulate(bridge: Bridge, vehicle: AnyVehicle, dt, *, roughness: Profile | None = None,
              probes=(), t_end=None, interference_force=None, n_modes: int | None = None,
              integrator: str = "wilson", theta=1.4, correction: bool = True,
-             block: int | None = None, adjoint: bool = True) -> Response:
+             block: int | None = None, adjoint: bool = True, approach=0.0) -> Response:
     """Simulate one crossing (validated, jitted; differentiable in every physical parameter).
 
     Long because every argument is checked here, in plain Python before any tracing, each
@@ -240,7 +296,10 @@ def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None 
     the bridge is recorded in free vibration.
 
     Args:
-        bridge, vehicle: the models.
+        bridge: the model; vehicle: a ``Vehicle`` or any vehicle of ``vcb_jax.vehicles``
+            (``QuarterCar``, ``HalfCar``, ``Tandem``: the multi-contact kernel
+            ``crossing.axles``, whose axles each enter at their own time, ride the profile
+            before and after, and start in static equilibrium on it).
         dt: time step, s (> 0).
         roughness: road profile from the entry (must cover the whole run), or None (smooth).
         probes: bridge positions to record, m from the left end (within the bridge). From
@@ -254,6 +313,10 @@ def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None 
         block: steps per checkpointed block of the reverse pass (None: ``default_block``).
         adjoint: reverse mode by the hand-written adjoint (default); False for forward-mode
             differentiation (``jax.jvp``, ``jax.jacfwd``), which a custom VJP does not allow.
+            The multi-contact kernel is differentiated by JAX in either mode.
+        approach: distance of the front axle before the bridge at t = 0, m (>= 0); the
+            default t_end then runs until the rear axle leaves. A ``Vehicle`` with an
+            approach runs on the multi-contact kernel (same (n_t,) shapes).
 
     The modal model of a concrete bridge (no traced leaves) is computed once and cached (the
     16 most recent bridges): repeated crossings of one bridge pay the eigen-analysis and the
@@ -273,11 +336,18 @@ def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None 
         raise ValueError(f"theta = {theta!r} is out of range; allowed: theta >= 1.37 "
                          "(Wilson-theta is unconditionally stable from 1.366)")
     length = bridge.length
+    if not isinstance(vehicle, Vehicle) and not is_multi(vehicle):
+        raise ValueError(f"vehicle must be a Vehicle, QuarterCar, HalfCar or Tandem, got {type(vehicle).__name__}")
+    apf = concrete_float(approach)
+    if apf is None or not (math.isfinite(apf) and apf >= 0):
+        raise ValueError(f"approach = {approach!r} is out of range; allowed: 0 <= approach (m, finite, concrete)")
+    multi = is_multi(vehicle) or apf > 0
+    rear = float(np.max(np.asarray(vehicle_matrices(vehicle).offsets))) if multi else 0.0
     v0, a0 = concrete_float(vehicle.speed), concrete_float(vehicle.acceleration)
     if t_end is None:
         if v0 is None or a0 is None or dtf is None:
             raise ValueError("t_end must be given when dt, speed or acceleration are traced")
-        t_end = exit_time(length, v0, a0)
+        t_end = exit_time(length + apf + rear, v0, a0)
         if not math.isfinite(t_end):
             raise ValueError(f"the vehicle stops before leaving the bridge (speed {v0} m/s, "
                              f"acceleration {a0} m/s^2); give t_end")
@@ -301,14 +371,18 @@ def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None 
             raise ValueError(f"roughness must be a vcb.Profile or None, got {type(roughness).__name__}")
         px = roughness.x
         if not isinstance(px, jax.core.Tracer):
-            x_end = (v0 * (tef + dtf) + 0.5 * a0 * (tef + dtf) ** 2) if v0 is not None else None
+            x_end = (v0 * (tef + dtf) + 0.5 * a0 * (tef + dtf) ** 2 - apf) if v0 is not None else None
             x_first, x_last = float(np.asarray(px)[0]), float(np.asarray(px)[-1])
-            if x_first > 1e-9:
-                raise ValueError(f"roughness starts at x = {x_first:g} m; it must start at the entry (x <= 0)")
+            x_start = -(apf + rear)
+            if x_first > x_start + 1e-9:
+                where = "the entry (x <= 0)" if x_start == 0 else f"the rear axle's start, x <= {x_start:g} m"
+                raise ValueError(f"roughness starts at x = {x_first:g} m; it must start at {where}")
             if x_end is not None and x_last < x_end - 1e-9:
                 raise ValueError(f"roughness is shorter than the run: it ends at x = {x_last:g} m, "
                                  f"the vehicle reaches x = {x_end:g} m (t_end = {tef:g} s)")
     if interference_force is not None:
+        if multi:
+            raise ValueError("interference_force is supported for a single Vehicle without approach only")
         f = interference_force
         if not isinstance(f, jax.core.Tracer):
             _require_finite("interference_force", f)
@@ -324,6 +398,16 @@ def simulate(bridge: Bridge, vehicle: Vehicle, dt, *, roughness: Profile | None 
             raise ValueError("bridge and vehicle parameters must be finite")
     n_modes = None if n_modes is None or n_modes == n_free else int(n_modes)
     key = _concrete_key(bridge)
+    if multi:
+        opts = dict(n_steps=n_t, integrator=integrator, block=block)
+        if key is not None:
+            cm, flex = _prepared(*key, n_modes, bool(correction)), _prepared_flex(*key, n_modes, bool(correction))
+            out = _axles_jit(cm, flex, vehicle, dt, theta, roughness, jnp.asarray(probes_arr), apf, **opts)
+        else:
+            check_prestress(bridge)
+            out = _simulate_axles(bridge, vehicle, dt, theta, roughness, jnp.asarray(probes_arr), apf,
+                                  n_modes=n_modes, correction=bool(correction), **opts)
+        return _squeeze(out) if isinstance(vehicle, Vehicle) else out
     if key is not None:  # the modal model of this bridge is computed once and kept
         cm = _prepared(*key, n_modes, bool(correction))
         return _crossing_jit(cm, vehicle, dt, n_steps=n_t, profile=roughness,

@@ -1,0 +1,315 @@
+"""Vehicles with several axles: quarter car, half car (any number of axles) and a tandem.
+
+Frozen-dataclass pytrees whose physical values are traced leaves (differentiable, vmappable).
+Each reduces to one linear form (``VehicleMatrices``, docs/theory.md §8): mass, suspension
+stiffness and damping matrices over the vehicle's DOFs, and per axle the DOF its tyre acts on,
+the tyre's stiffness and damping, the distance behind the front axle and the static load.
+DOF order: body bounce, then pitch (half car), then the axle hops, vehicle by vehicle (a 1-DOF
+``Vehicle`` in a tandem contributes its body, on which its tyre, the suspension, acts).
+Displacements are measured from static equilibrium on level rigid ground, up +.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vcb_jax.model import Vehicle, concrete_float
+
+__all__ = ["GRAVITY", "QuarterCar", "HalfCar", "Tandem", "VehicleMatrices", "vehicle_matrices",
+           "n_axles", "n_dofs", "axle_offsets", "is_multi", "dof_names", "AnyVehicle"]
+
+GRAVITY = 9.81  # m/s^2 (VBI-2D and the seed paper use 9.81)
+
+
+def _traced(value):
+    return any(isinstance(v, jax.core.Tracer) or _is_placeholder(v) for v in jax.tree_util.tree_leaves(value))
+
+
+def _positive(cls, field, value, *, zero_ok=False):
+    """ValueError naming the field unless every concrete entry of ``value`` is finite and > 0
+    (>= 0 with ``zero_ok``); traced values pass (checked by ``Response.finite`` downstream)."""
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{cls}.{field} = {value!r} is a bool; allowed: a number")
+    if _traced(value):
+        return
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{cls}.{field} = {value!r} is not a number") from None
+    ok = np.all(np.isfinite(arr)) and (np.all(arr >= 0) if zero_ok else np.all(arr > 0))
+    if not ok:
+        rng = f"0 <= {field}" if zero_ok else f"0 < {field}"
+        raise ValueError(f"{cls}.{field} = {value!r} is out of range; allowed: {rng} (finite)")
+
+
+def _check_motion(cls, speed, acceleration):
+    _positive(cls, "speed", speed)
+    a = concrete_float(acceleration)
+    if concrete_float(acceleration) is not None and not math.isfinite(a):
+        raise ValueError(f"{cls}.acceleration = {acceleration!r} is out of range; allowed: a finite number")
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class QuarterCar:
+    """Body on a suspension over an axle (unsprung mass) on a tyre: 2 DOFs (bounce, hop).
+
+    Args: masses kg, stiffnesses N/m, dampings N s/m, speed m/s (> 0), acceleration m/s^2.
+    """
+
+    body_mass: float
+    axle_mass: float
+    suspension_stiffness: float
+    suspension_damping: float
+    tyre_stiffness: float
+    tyre_damping: float = 0.0
+    speed: float = 10.0
+    acceleration: float = 0.0
+
+    def __post_init__(self):
+        _positive("QuarterCar", "body_mass", self.body_mass)
+        _positive("QuarterCar", "axle_mass", self.axle_mass)
+        _positive("QuarterCar", "suspension_stiffness", self.suspension_stiffness)
+        _positive("QuarterCar", "suspension_damping", self.suspension_damping, zero_ok=True)
+        _positive("QuarterCar", "tyre_stiffness", self.tyre_stiffness)
+        _positive("QuarterCar", "tyre_damping", self.tyre_damping, zero_ok=True)
+        _check_motion("QuarterCar", self.speed, self.acceleration)
+
+    def replace(self, **changes) -> QuarterCar:
+        return dataclasses.replace(self, **changes)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class HalfCar:
+    """Rigid body (bounce, pitch) on one suspension and tyre per axle: 2 + n_axles DOFs.
+
+    Args:
+        body_mass: kg; pitch_inertia: kg m^2 about the centre of mass.
+        axle_positions: (n_axles,) m from the body's centre of mass, front positive, front
+            axle first (strictly decreasing); a point a ahead moves bounce + a pitch.
+        axle_masses, suspension_stiffness, suspension_damping, tyre_stiffness, tyre_damping:
+            per axle (n_axles,) or one value for all: kg, N/m, N s/m.
+        speed: m/s (> 0); acceleration: m/s^2.
+    """
+
+    body_mass: float
+    pitch_inertia: float
+    axle_positions: object
+    axle_masses: object
+    suspension_stiffness: object
+    suspension_damping: object
+    tyre_stiffness: object
+    tyre_damping: object = 0.0
+    speed: float = 10.0
+    acceleration: float = 0.0
+
+    def __post_init__(self):
+        _positive("HalfCar", "body_mass", self.body_mass)
+        _positive("HalfCar", "pitch_inertia", self.pitch_inertia)
+        pos = self.axle_positions
+        if not _traced(pos):
+            try:
+                p = np.asarray(pos, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"HalfCar.axle_positions = {pos!r} is not a list of numbers") from None
+            if p.ndim == 1 and (p.size < 2 or not np.all(np.isfinite(p)) or np.any(np.diff(p) >= 0)):
+                raise ValueError(f"HalfCar.axle_positions = {pos!r} is out of range; allowed: >= 2 finite "
+                                 "positions (m), front axle first, strictly decreasing")
+        for name in ("axle_masses", "suspension_stiffness", "tyre_stiffness"):
+            _positive("HalfCar", name, getattr(self, name))
+        for name in ("suspension_damping", "tyre_damping"):
+            _positive("HalfCar", name, getattr(self, name), zero_ok=True)
+        if _traced(pos):
+            return
+        n = np.shape(pos)[-1] if np.ndim(pos) else 0
+        for name in ("axle_masses", "suspension_stiffness", "suspension_damping", "tyre_stiffness",
+                     "tyre_damping"):
+            s = np.shape(getattr(self, name))
+            if s not in ((), (n,)) and not (len(s) > 1 and s[-1] == n):
+                raise ValueError(f"HalfCar.{name} has shape {s}; allowed: one value or one per axle ({n},)")
+        _check_motion("HalfCar", self.speed, self.acceleration)
+
+    def replace(self, **changes) -> HalfCar:
+        return dataclasses.replace(self, **changes)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Tandem:
+    """Vehicles in a column at fixed gaps, the first in front; no vertical force between them.
+
+    Args:
+        vehicles: tuple of ``Vehicle``, ``QuarterCar`` or ``HalfCar``, front first; they move
+            with the first one's speed and acceleration (the others' are not used).
+        gaps: (n_vehicles - 1,) m, from the rear axle of one to the front axle of the next (> 0).
+    """
+
+    vehicles: tuple
+    gaps: object
+
+    def __post_init__(self):
+        vs = self.vehicles
+        if not isinstance(vs, (tuple, list)) or len(vs) < 1:
+            raise ValueError(f"Tandem.vehicles = {vs!r}; allowed: a tuple of one or more vehicles")
+        for v in vs:
+            if not isinstance(v, (Vehicle, QuarterCar, HalfCar)) and not _is_placeholder(v):
+                raise ValueError(f"Tandem.vehicles holds a {type(v).__name__}; allowed: Vehicle, "
+                                 "QuarterCar, HalfCar")
+        if _traced(self.gaps):
+            return
+        g = np.atleast_1d(np.asarray(self.gaps, dtype=float)) if np.size(self.gaps) else np.zeros(0)
+        if g.ndim == 1 and g.size != len(vs) - 1:
+            raise ValueError(f"Tandem.gaps has {g.size} values for {len(vs)} vehicles; allowed: "
+                             f"{len(vs) - 1} (one between each pair)")
+        if g.ndim == 1 and not (np.all(np.isfinite(g)) and np.all(g > 0)):
+            raise ValueError(f"Tandem.gaps = {self.gaps!r} is out of range; allowed: 0 < gap (m, finite)")
+
+    @property
+    def speed(self):
+        return self.vehicles[0].speed
+
+    @property
+    def acceleration(self):
+        return self.vehicles[0].acceleration
+
+    def replace(self, **changes) -> Tandem:
+        return dataclasses.replace(self, **changes)
+
+
+def _is_placeholder(v):
+    """Leaves JAX puts in while rebuilding trees (object(), None) are not checked."""
+    return v is None or type(v) is object
+
+
+AnyVehicle = Vehicle | QuarterCar | HalfCar | Tandem
+
+
+class VehicleMatrices(NamedTuple):
+    """The linear vehicle of docs/theory.md §8: M y'' + C y' + K y = E (s), y from static
+    equilibrium, s the tyre forces less their static loads, E (n_dof, n_axles) the 0/1 map of
+    each tyre to its DOF."""
+
+    mass: jax.Array          # (n_dof, n_dof) kg (kg m^2 for pitch)
+    stiffness: jax.Array     # (n_dof, n_dof) suspension only, N/m
+    damping: jax.Array       # (n_dof, n_dof) suspension only, N s/m
+    contact_dof: tuple       # (n_axles,) DOF index each tyre acts on (static)
+    tyre_stiffness: jax.Array  # (n_axles,) N/m
+    tyre_damping: jax.Array    # (n_axles,) N s/m
+    offsets: jax.Array       # (n_axles,) m behind the front axle of the column (first 0)
+    static_load: jax.Array   # (n_axles,) tyre load at rest on level ground, N (sum = weight)
+
+
+def _per_axle(value, n):
+    return jnp.broadcast_to(jnp.asarray(value, float), (n,))
+
+
+def _blocks(v):
+    """(M, K, C, contact_dof, kt, ct, offsets, weight) of one vehicle, offsets from its front
+    axle, weight the gravity load on each DOF / g (kg; 0 on pitch)."""
+    if isinstance(v, Vehicle):
+        one = jnp.ones((1, 1))
+        return (v.mass * one, 0.0 * one, 0.0 * one, (0,), jnp.reshape(v.stiffness, (1,)) * 1.0,
+                jnp.reshape(v.damping, (1,)) * 1.0, jnp.zeros(1), jnp.reshape(v.mass, (1,)) * 1.0)
+    if isinstance(v, QuarterCar):
+        b = jnp.array([1.0, -1.0])
+        M = jnp.diag(jnp.stack([v.body_mass * 1.0, v.axle_mass * 1.0]))
+        return (M, v.suspension_stiffness * jnp.outer(b, b), v.suspension_damping * jnp.outer(b, b), (1,),
+                jnp.reshape(v.tyre_stiffness, (1,)) * 1.0, jnp.reshape(v.tyre_damping, (1,)) * 1.0,
+                jnp.zeros(1), jnp.diag(M))
+    if isinstance(v, HalfCar):
+        pos = jax.lax.stop_gradient(jnp.asarray(v.axle_positions, float))
+        n = pos.shape[0]
+        ks, cs = _per_axle(v.suspension_stiffness, n), _per_axle(v.suspension_damping, n)
+        # suspension i acts between the body point over axle i (bounce + a_i pitch) and hop i
+        B = jnp.concatenate([jnp.ones((n, 1)), pos[:, None], -jnp.eye(n)], axis=1)  # (n, 2 + n)
+        M = jnp.diag(jnp.concatenate([jnp.stack([v.body_mass * 1.0, v.pitch_inertia * 1.0]),
+                                      _per_axle(v.axle_masses, n)]))
+        return (M, B.T @ (ks[:, None] * B), B.T @ (cs[:, None] * B), tuple(range(2, 2 + n)),
+                _per_axle(v.tyre_stiffness, n), _per_axle(v.tyre_damping, n), pos[0] - pos,
+                jnp.diag(M).at[1].set(0.0))
+    raise ValueError(f"vehicle must be a Vehicle, QuarterCar, HalfCar or Tandem, got {type(v).__name__}")
+
+
+def _members(vehicle):
+    return tuple(vehicle.vehicles) if isinstance(vehicle, Tandem) else (vehicle,)
+
+
+def vehicle_matrices(vehicle: AnyVehicle) -> VehicleMatrices:
+    """The linear form of any vehicle (traceable); the static loads solve equilibrium on level
+    rigid ground, (K + E Kt E') y_s = -g w (w: the mass on each translational DOF, 0 on
+    pitch), W = -Kt E' y_s."""
+    members = _members(vehicle)
+    gaps = (jax.lax.stop_gradient(jnp.atleast_1d(jnp.asarray(vehicle.gaps, float)))
+            if isinstance(vehicle, Tandem) and len(members) > 1 else jnp.zeros(0))
+    Ms, Ks, Cs, dofs, kts, cts, offs, ws = [], [], [], [], [], [], [], []
+    start, front = 0, jnp.zeros(())
+    for i, v in enumerate(members):
+        M, K, C, dof, kt, ct, off, w = _blocks(v)
+        Ms.append(M), Ks.append(K), Cs.append(C), kts.append(kt), cts.append(ct), ws.append(w)
+        dofs.extend(start + d for d in dof)
+        offs.append(front + off)
+        start += M.shape[0]
+        if i < len(members) - 1:
+            front = front + off[-1] + gaps[i]
+    M, K, C = (jax.scipy.linalg.block_diag(*x) for x in (Ms, Ks, Cs))
+    kt, ct, off = jnp.concatenate(kts), jnp.concatenate(cts), jnp.concatenate(offs)
+    E = jnp.zeros((M.shape[0], kt.shape[0])).at[jnp.array(dofs), jnp.arange(kt.shape[0])].set(1.0)
+    ys = jnp.linalg.solve(K + (E * kt) @ E.T, -GRAVITY * jnp.concatenate(ws))
+    return VehicleMatrices(mass=M, stiffness=K, damping=C, contact_dof=tuple(dofs), tyre_stiffness=kt,
+                           tyre_damping=ct, offsets=off, static_load=-kt * (E.T @ ys))
+
+
+def is_multi(vehicle) -> bool:
+    """True for the vehicles of this module (their Response histories carry a DOF/axle axis)."""
+    return isinstance(vehicle, (QuarterCar, HalfCar, Tandem))
+
+
+def n_axles(vehicle) -> int:
+    return len(vehicle_matrices_static(vehicle)[1])
+
+
+def n_dofs(vehicle) -> int:
+    return vehicle_matrices_static(vehicle)[0]
+
+
+def vehicle_matrices_static(vehicle):
+    """(n_dof, contact_dof) without building the matrices."""
+    n, dofs = 0, []
+    for v in _members(vehicle):
+        if isinstance(v, HalfCar):
+            k = int(np.shape(v.axle_positions)[-1])
+            dofs.extend(n + 2 + j for j in range(k))
+            n += 2 + k
+        elif isinstance(v, QuarterCar):
+            dofs.append(n + 1)
+            n += 2
+        else:
+            dofs.append(n)
+            n += 1
+    return n, tuple(dofs)
+
+
+def axle_offsets(vehicle) -> np.ndarray:
+    """(n_axles,) m behind the front axle (concrete vehicles only)."""
+    return np.asarray(vehicle_matrices(vehicle).offsets)
+
+
+def dof_names(vehicle) -> list[str]:
+    """Names of the DOFs in ``Response.vehicle_*`` column order, e.g. 'v0.bounce', 'v0.axle1'."""
+    names = []
+    for i, v in enumerate(_members(vehicle)):
+        if isinstance(v, HalfCar):
+            k = int(np.shape(v.axle_positions)[-1])
+            names += [f"v{i}.bounce", f"v{i}.pitch"] + [f"v{i}.axle{j + 1}" for j in range(k)]
+        elif isinstance(v, QuarterCar):
+            names += [f"v{i}.bounce", f"v{i}.axle1"]
+        else:
+            names.append(f"v{i}.bounce")
+    return names
