@@ -73,8 +73,11 @@ def _choose(lines, ok, n_modes, select):
     return jnp.where(jnp.isfinite(out), out, jnp.nan)
 
 
-_SOURCES = ("vehicle", "contact", "bridge")
-"""Record kinds of ``identify_core``; the index into this tuple is the traced source code."""
+_SOURCES = ("vehicle", "contact", "bridge", "recovered")
+"""Record kinds of ``identify_core``; the index into this tuple is the traced source code.
+"recovered": a contact-point or residual record already recovered from the vehicle's
+channels (``identification.residual``): no conversion, nothing masked, paired as from the
+vehicle."""
 
 
 _DEFAULT_SETTINGS = Settings()
@@ -103,8 +106,9 @@ def identify_core(signal, speed, vehicle_mass=math.nan, vehicle_stiffness=math.n
         n_modes: number of frequencies returned (static).
         settings: Settings (static).
         source: "vehicle" (body acceleration), "contact" (the body acceleration, converted to
-            the contact point by ``contact_acceleration`` first) or "bridge" (a bridge
-            record: single lines, no pairing under pairing="auto").
+            the contact point by ``contact_acceleration`` first), "bridge" (a bridge
+            record: single lines, no pairing under pairing="auto") or "recovered" (a
+            contact-point or residual record of any vehicle, already recovered).
     Returns:
         Identification (frequencies: (n_modes,) Hz ascending, NaN where not found).
     """

@@ -13,6 +13,7 @@ jitted core; ``identify_frequencies`` returns just the frequencies. The steps li
 * ``pairing``: bifurcation pairs and single lines scored by mirror symmetry (``pair_peaks``,
   ``line_scores``, ``unpaired_mask``, ``select_lines``);
 * ``contact``: the contact-point response recovered from the body record (docs/theory.md §2);
+* ``residual``: contact-point responses of any vehicle and the two-contact residual (§8);
 * ``core``: ``identify_core``, the pure, jitted, vmappable core, and its ``Identification``;
 
 and every name of ``__all__`` is importable from here as well.
@@ -34,6 +35,7 @@ import numpy as np
 
 from vcb_jax.identification.contact import contact_acceleration, contact_displacement, contact_response
 from vcb_jax.identification.core import Identification, identify_core
+from vcb_jax.identification.residual import bridge_window, contact_accelerations, residual
 from vcb_jax.identification.pairing import Pairs, line_scores, pair_peaks, select_lines, unpaired_mask
 from vcb_jax.identification.peaks import Peaks, find_peaks
 from vcb_jax.identification.settings import Settings, concrete_dt
@@ -46,11 +48,13 @@ __all__ = ["Settings", "Spectrum", "Peaks", "Pairs", "Identification", "SIGNALS"
            "contact_acceleration", "contact_displacement", "contact_response",
            "identify_core", "identify", "identify_frequencies", "window_lobe", "crossed_spans"]
 
-SIGNALS = ("vehicle_acc", "contact_acc", "bridge_acc")
+SIGNALS = ("vehicle_acc", "contact_acc", "bridge_acc", "residual")
 """Records ``identify`` can use: body acceleration, contact-point acceleration recovered
-from it, bridge acceleration at a probe."""
+from it, bridge acceleration at a probe, and (multi-axle vehicles) the residual of two
+contacts on one wheel path (``identification.residual``)."""
 
-_SOURCE_OF_SIGNAL = {"vehicle_acc": "vehicle", "contact_acc": "contact", "bridge_acc": "bridge"}
+_SOURCE_OF_SIGNAL = {"vehicle_acc": "vehicle", "contact_acc": "contact", "bridge_acc": "bridge",
+                     "residual": "recovered"}
 """Signal name -> record kind of ``identify_core``."""
 
 
@@ -117,7 +121,33 @@ def _raw_dt(x, dt, t) -> float:
     raise ValueError("give dt or t with a raw record")
 
 
-def _samples(record, signal, probe, dt, t) -> _Samples:
+def _multi_axle_record(r, signal, vehicle, length, axles, dt, lowpass_hz) -> np.ndarray:
+    """The record of a multi-axle crossing over the analysed contact's time on the bridge:
+    the first body DOF ("vehicle_acc"), contact point of axle ``axles[0]`` ("contact_acc"),
+    or the residual of ``axles`` ("residual"), recovered over the whole run with the taper of
+    the core's contact response (from ``lowpass_hz``, Hz; docs/theory.md §8)."""
+    from vcb_jax.vehicles import is_multi, vehicle_matrices
+
+    if not is_multi(vehicle):
+        raise ValueError("a multi-axle Response needs its vehicle (QuarterCar, HalfCar or Tandem)")
+    x = np.asarray(r.x)
+    n_a = x.shape[1]
+    a, b = (int(i) % n_a for i in axles)
+    if signal == "vehicle_acc":
+        i0, i1 = bridge_window(x[:, 0], length)
+        return np.asarray(r.vehicle_acc)[i0:i1, 0]
+    vm = vehicle_matrices(vehicle)
+    ca = contact_accelerations(r.vehicle_acc, dt, vm, lowpass_hz=lowpass_hz)
+    if signal == "contact_acc":
+        i0, i1 = bridge_window(x[:, a], length)
+        return np.asarray(ca[i0:i1, a])
+    if a == b:
+        raise ValueError(f"axles = {axles!r}: the residual needs two different contacts")
+    i0, i1 = bridge_window(x[:, b], length)
+    return np.asarray(residual(ca, dt, float(vehicle.speed), vm.offsets, (a, b))[i0:i1])
+
+
+def _samples(record, signal, probe, dt, t, vehicle=None, length=None, axles=(0, -1), lowpass_hz=None) -> _Samples:
     """The validated samples of ``record`` (see ``identify`` for the arguments): a
     ``Response``'s history picked by ``signal`` and ``probe`` (dt from its first step), or a
     1-D array (dt from ``t`` or ``dt``); at least 16 samples, all finite."""
@@ -126,6 +156,11 @@ def _samples(record, signal, probe, dt, t) -> _Samples:
     if isinstance(record, Response):
         tt = np.asarray(record.t)
         dtf = float(tt[1] - tt[0])
+        if np.ndim(record.vehicle_acc) == 2 and signal != "bridge_acc":
+            x = _multi_axle_record(record, signal, vehicle, length, axles, dtf, lowpass_hz)
+            return _Samples(x=x, dt=dtf)
+        if signal == "residual":
+            raise ValueError("signal = 'residual' needs a Response of a vehicle with two or more axles")
         if signal == "bridge_acc":
             ba = np.asarray(record.bridge_acc)
             if ba.ndim != 2 or ba.shape[1] == 0:
@@ -136,6 +171,8 @@ def _samples(record, signal, probe, dt, t) -> _Samples:
         else:
             x = np.asarray(record.vehicle_acc)
     else:
+        if signal == "residual":
+            raise ValueError("signal = 'residual' needs the Response of a multi-axle crossing")
         x = np.asarray(record, dtype=float)
         if x.ndim != 1:
             raise ValueError(f"record must be 1-D, got shape {x.shape}")
@@ -149,7 +186,13 @@ def _samples(record, signal, probe, dt, t) -> _Samples:
 
 def _vehicle_of(vehicle, speed, signal) -> _Vehicle:
     """The speed (``speed``, else vehicle.speed) and the vehicle's mass, stiffness and
-    damping (NaN, NaN, 0 without a vehicle; "contact_acc" needs the first two)."""
+    damping (NaN, NaN, 0 without a vehicle or for a multi-axle one, whose records are
+    recovered before the core; "contact_acc" of a ``Vehicle`` needs the first two)."""
+    from vcb_jax.vehicles import is_multi
+
+    if is_multi(vehicle):
+        return _Vehicle(speed=float(speed if speed is not None else vehicle.speed), mass=math.nan,
+                        stiffness=math.nan, damping=0.0)
     if speed is None:
         if vehicle is None:
             raise ValueError("give the vehicle or its speed")
@@ -178,7 +221,7 @@ def _below_nyquist(st: Settings, dt: float) -> Settings:
 
 def identify(record, bridge, vehicle=None, n_modes: int = 4, *, signal: str = "vehicle_acc",
              probe: int = 0, dt=None, t=None, speed=None, settings: Settings | None = None,
-             **overrides) -> Identification:
+             axles=(0, -1), **overrides) -> Identification:
     """Identify the lowest bridge frequencies from a crossing record (validated wrapper).
 
     Blind: uses only the span lengths of ``bridge``, and the vehicle's speed, mass, stiffness
@@ -199,6 +242,10 @@ def identify(record, bridge, vehicle=None, n_modes: int = 4, *, signal: str = "v
         dt: sampling interval, s (raw arrays); t: sample times, s (uniform).
         speed: vehicle speed, m/s (overrides vehicle.speed).
         settings: Settings; ``overrides`` replace individual fields.
+        axles: for a multi-axle ``Response`` (vehicle a QuarterCar, HalfCar or Tandem): the
+            contact of "contact_acc" (the first) and the two contacts of "residual" (leading,
+            trailing; default front and rear). Its records are analysed over that contact's
+            time on the bridge.
     Returns:
         Identification; ``.frequencies`` (n_modes,) Hz ascending, NaN where not found.
     Raises:
@@ -210,12 +257,17 @@ def identify(record, bridge, vehicle=None, n_modes: int = 4, *, signal: str = "v
         raise ValueError(f"n_modes = {n_modes!r} is out of range; allowed: integer >= 1")
     st = _settings_of(settings, overrides)
     spans = _spans_of(bridge)
-    rec = _samples(record, signal, probe, dt, t)
+    length = float(np.sum(spans))
+    lp = st.lowpass_hz if st.lowpass_hz is not None else 2.0 * st.f_max
+    rec = _samples(record, signal, probe, dt, t, vehicle, length, axles, lp)
     veh = _vehicle_of(vehicle, speed, signal)
     st = _below_nyquist(st, rec.dt)
     used = crossed_spans(spans, veh.speed * rec.x.size * rec.dt)
+    source = _SOURCE_OF_SIGNAL[signal]
+    if source == "contact" and np.isnan(veh.mass):  # a multi-axle contact record, recovered already
+        source = "recovered"
     return identify_core(jnp.asarray(rec.x), veh.speed, veh.mass, veh.stiffness, veh.damping, dt=rec.dt,
-                         spans=used, n_modes=int(n_modes), settings=st, source=_SOURCE_OF_SIGNAL[signal])
+                         spans=used, n_modes=int(n_modes), settings=st, source=source)
 
 
 def identify_frequencies(record, bridge, vehicle=None, n_modes: int = 4, *,

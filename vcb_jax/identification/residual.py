@@ -1,0 +1,114 @@
+"""Contact-point responses of any vehicle, and the residual of two contacts on one wheel path.
+
+Contact point (docs/theory.md §8): each tyre j acts on its own vehicle DOF c(j), whose equation
+of motion gives the tyre force s_j = [M y'' + C y' + K y]_c(j); the tyre law
+s_j = kt_j (u_j - y_c(j)) + ct_j (u_j' - y_c(j)') then gives the contact displacement u_j. In
+the frequency domain, from the accelerations of every vehicle DOF alone,
+
+    U''_j(w) = Y''_c(j)(w) + [(K + i w C - w^2 M) Y''(w)]_c(j) / (kt_j + i w ct_j),
+
+so the channels a test vehicle needs are every DOF's acceleration: the body (bounce, and
+pitch for a half car, or two body accelerometers), and each instrumented axle. For the 1-DOF
+``Vehicle`` this is ``contact.contact_filter``.
+
+Residual (Yang, Li & Chang 2012; docs/theory.md §8): contact b runs a distance d behind
+contact a, dt_ab = d / v; R(t) = u''_b(t) - u''_a(t - dt_ab) holds only the bridge's motion
+(the road r(x) at one position cancels exactly), each mode n scaled by |2 sin(pi f_n dt_ab)|.
+The FFT-based recovery leaks the road term (three orders above the bridge's) at the record
+ends, so the record is recovered over a run longer than the window analysed: the time
+contact b spends on the bridge (``bridge_window``), with approach and exit runs around it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+from vcb_jax.vehicles import VehicleMatrices
+
+__all__ = ["contact_accelerations", "residual", "bridge_window", "residual_factor"]
+
+
+def _taper(f, lowpass_hz):
+    if lowpass_hz is None:
+        return 1.0
+    fc = lowpass_hz
+    return jnp.where(f <= fc, 1.0, jnp.where(f >= 2 * fc, 0.0, 0.5 * (1.0 + jnp.cos(jnp.pi * (f - fc) / fc))))
+
+
+def contact_accelerations(vehicle_acc, dt: float, vm: VehicleMatrices, *, lowpass_hz=None):
+    """Contact-point accelerations u''_j (n, n_axles), m/s^2, from every DOF's acceleration.
+
+    Args:
+        vehicle_acc: (n, n_dof) accelerations in ``vehicles.dof_names`` order (m/s^2, rad/s^2).
+        dt: sampling interval, s (a Python float); vm: ``vehicles.vehicle_matrices``.
+        lowpass_hz: cosine taper from there to twice that (the transfer grows like w^2).
+    As ``contact.contact_filter``: the line through the first and last samples is removed
+    before the FFT and mapped exactly (a line passes through K, and C once differentiated),
+    the rest zero-padded to >= 2 n. Pure and traceable in ``vehicle_acc`` and ``vm``.
+    """
+    b = jnp.asarray(vehicle_acc, float)
+    n = b.shape[0]
+    nf = 1 << int(math.ceil(math.log2(2 * n)))
+    ramp = (jnp.arange(n, dtype=float) / max(n - 1, 1))[:, None]
+    line = b[:1] + (b[-1:] - b[:1]) * ramp
+    B = jnp.fft.rfft(b - line, n=nf, axis=0)                     # (nf/2 + 1, n_dof)
+    f = jnp.arange(nf // 2 + 1) / (nf * dt)
+    w = 2.0 * jnp.pi * f
+    dof = jnp.array(vm.contact_dof)
+    dyn = (jnp.einsum("ij,fj->fi", vm.stiffness, B) + 1j * w[:, None] * jnp.einsum("ij,fj->fi", vm.damping, B)
+           - w[:, None] ** 2 * jnp.einsum("ij,fj->fi", vm.mass, B))[:, dof]
+    U = B[:, dof] + dyn / (vm.tyre_stiffness + 1j * w[:, None] * vm.tyre_damping)
+    U = U * jnp.asarray(_taper(f, lowpass_hz))[..., None] if lowpass_hz is not None else U
+    slope = (b[-1] - b[0]) / (max(n - 1, 1) * dt)                 # d/dt of the line, per s
+    kline = line[:, dof] + ((line @ vm.stiffness.T)[:, dof] + (vm.damping @ slope)[dof]) / vm.tyre_stiffness
+    return jnp.fft.irfft(U, n=nf, axis=0)[:n] + kline
+
+
+def _delay(x, shift: float):
+    """x(t - shift dt) for a fractional number of samples ``shift`` >= 0: the integer part by
+    indexing, the rest by a phase ramp on the zero-padded, line-free record (band-limited)."""
+    n = x.shape[0]
+    k = int(math.floor(shift + 1e-9))
+    frac = shift - k
+    y = jnp.concatenate([jnp.full((k,), x[0]), x[: n - k]])
+    if frac < 1e-9:
+        return y
+    nf = 1 << int(math.ceil(math.log2(2 * n)))
+    ramp = jnp.arange(n, dtype=float) / max(n - 1, 1)
+    line = y[0] + (y[-1] - y[0]) * ramp
+    Y = jnp.fft.rfft(y - line, n=nf)
+    w = 2.0 * jnp.pi * jnp.arange(nf // 2 + 1) / nf
+    return jnp.fft.irfft(Y * jnp.exp(-1j * w * frac), n=nf)[:n] + (line - (y[-1] - y[0]) * frac / max(n - 1, 1))
+
+
+def residual(contact_acc, dt: float, speed: float, offsets, axles=(0, -1)):
+    """R(t) = u''_b(t) - u''_a(t - (d_b - d_a) / v), m/s^2 (n,): the road cancels exactly.
+
+    Args:
+        contact_acc: (n, n_axles) contact-point accelerations (``contact_accelerations``).
+        dt: s; speed: m/s (constant); offsets: (n_axles,) m behind the front axle.
+        axles: (a, b), the leading and the trailing contact (default: front and rear).
+    """
+    a, b = axles
+    off = np.asarray(offsets, float)
+    gap = float(off[b] - off[a])
+    if not gap > 0:
+        raise ValueError(f"axles = {axles!r}: the second contact must run behind the first (gap {gap:g} m)")
+    x = jnp.asarray(contact_acc, float)
+    return x[:, b] - _delay(x[:, a], gap / (speed * dt))
+
+
+def bridge_window(x, length: float):
+    """(first, last + 1) sample indices while a contact at positions x (n,) is on the bridge."""
+    on = np.flatnonzero((np.asarray(x) >= 0) & (np.asarray(x) <= length))
+    if on.size == 0:
+        raise ValueError("the contact never runs on the bridge in this record")
+    return int(on[0]), int(on[-1]) + 1
+
+
+def residual_factor(frequencies, gap: float, speed: float):
+    """|2 sin(pi f dt)|, dt = gap / speed: the residual's gain on a mode at f (Hz)."""
+    return np.abs(2.0 * np.sin(np.pi * np.asarray(frequencies, float) * gap / speed))
