@@ -14,8 +14,10 @@ from types import MappingProxyType
 from vcb_jax.fe.calibrate import JIUBAO_KS, JIUBAO_PRESTRESS, JIUBAO_SPANS, jiubao_bridge
 from vcb_jax.fe.sections import UGirderDeck, monolithic
 from vcb_jax.model import Bridge, Section, Vehicle
+from vcb_jax.vehicles import HalfCar, Tandem
 
-__all__ = ["Scenario", "yang2004", "beam30", "jiubao", "JIUBAO_GEOMETRY", "PRESETS", "get"]
+__all__ = ["Scenario", "yang2004", "beam30", "jiubao", "jiubao_tandem", "jiubao_truck", "JIUBAO_GEOMETRY",
+           "TANDEM_GAP", "PRESETS", "get"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,6 +101,42 @@ def jiubao(elements_per_span: int = 20) -> Scenario:
     return Scenario("jiubao", bridge, vehicle, 1e-3, (JIUBAO_SPANS[0] + JIUBAO_SPANS[1] / 2,),
                     "Jiubao northern approach, 5-span steel-U-girder composite, test vehicle at 10 m/s",
                     MappingProxyType(paper))
+
+
+TANDEM_GAP = 9.0
+"""Gap of ``jiubao_tandem``, m: at 10 m/s dt = 0.9 s, and for the Jiubao modes (1.41, 1.95,
+2.56, 3.52 Hz) the residual's gain |2 sin(pi f dt)| is 1.50, 1.38, 1.64, 1.03 and the two equal
+loads' excitation |2 cos(pi f dt)| is 1.33, 1.44, 1.14, 1.72 (docs/theory.md §8): no mode near
+a zero of either (a 2 m gap puts mode 3 at f dt = 0.51, where the excitation vanishes)."""
+
+
+def jiubao_tandem(gap: float = TANDEM_GAP) -> Scenario:
+    """The Jiubao bridge crossed by two copies of the paper's test vehicle in a column,
+    ``gap`` m apart (default ``TANDEM_GAP``), at 10 m/s: the two contacts of the residual
+    method (Yang, Li & Chang 2012; docs/theory.md §8)."""
+    base = jiubao()
+    v = base.vehicle
+    return base.replace(name="jiubao_tandem", vehicle=Tandem((v, v), (float(gap),)),
+                        description=f"Jiubao approach, two 35 t test vehicles {gap:g} m apart at 10 m/s")
+
+
+def jiubao_truck() -> Scenario:
+    """The Jiubao bridge crossed by a two-axle truck (``HalfCar``), 35 t in all, at 10 m/s.
+
+    Assumed parameters (not a published truck): body 32 t, pitch inertia 1.6e5 kg m^2 (radius
+    of gyration 2.24 m), axles +2.2 / -2.3 m from the centre of mass with 1.2 / 1.8 t unsprung,
+    suspension 4 / 6 MN/m and 40 / 60 kN s/m, tyres 3.5 / 7 MN/m and 2 / 4 kN s/m: undamped
+    vehicle modes 1.69 and 2.27 Hz (bounce and pitch) and 12.7 and 13.7 Hz (axle hop), in the
+    ranges Cebon (Handbook of Vehicle-Road Interaction, 1999) gives for heavy vehicles; static
+    axle loads 172.2 / 171.1 kN.
+    """
+    base = jiubao()
+    truck = HalfCar(body_mass=32000.0, pitch_inertia=1.6e5, axle_positions=(2.2, -2.3),
+                    axle_masses=(1200.0, 1800.0), suspension_stiffness=(4e6, 6e6),
+                    suspension_damping=(40e3, 60e3), tyre_stiffness=(3.5e6, 7e6),
+                    tyre_damping=(2e3, 4e3), speed=10.0)
+    return base.replace(name="jiubao_truck", vehicle=truck,
+                        description="Jiubao approach, a 35 t two-axle truck (half car) at 10 m/s")
 
 
 PRESETS = {"yang2004": yang2004, "beam30": beam30, "jiubao": jiubao}

@@ -71,33 +71,76 @@ def _advance(adv, X, u_tau):
                       for i in range(3)])
 
 
-def _step(c, X: AxleState, inp: AxleInputs):
+def _mv(A, x):
+    """A @ x as a broadcast sum (XLA:CPU calls a library routine for a small dot in a loop)."""
+    return jnp.sum(A * x[None, :], axis=-1)
+
+
+def _solve_small(A, b):
+    """A^-1 b for a small static n by unrolled elimination without pivoting: A = I + a
+    compliance scaled by positive stiffnesses, whose leading minors stay away from zero."""
+    n = b.shape[0]
+    A = [[A[i, j] for j in range(n)] for i in range(n)]
+    b = [b[i] for i in range(n)]
+    for k in range(n):
+        for i in range(k + 1, n):
+            f = A[i][k] / A[k][k]
+            A[i] = [A[i][j] - f * A[k][j] for j in range(n)]
+            b[i] = b[i] - f * b[k]
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (b[i] - sum(A[i][j] * x[j] for j in range(i + 1, n))) / A[i][i]
+    return jnp.stack(x)
+
+
+class _Constants(NamedTuple):
+    """What a step reads besides the state and its inputs (no gradient flows to the scheme
+    rows pc, pb, adv or to A1)."""
+
+    phi_elem: jax.Array  # (n_el, 4, m) mode shapes at each element's DOFs
+    inv_d: jax.Array     # (m,) 1 / (omega^2 + A0 + A1 2 zeta omega)
+    damping: jax.Array   # (m,) 2 zeta omega, 1/s
+    phi_p: jax.Array     # (n_p, m) mode shapes at the probes
+    Gv: jax.Array        # (n_v, n_v) inverse of the vehicle's collocation matrix A0 M + A1 C + K
+    GvE: jax.Array       # (n_v, n_a) its columns at the tyres' DOFs
+    dof: tuple           # (n_a,) tyre DOFs (static)
+    kt: jax.Array        # (n_a,) tyre stiffness, N/m
+    ct: jax.Array        # (n_a,) tyre damping, N s/m
+    kappa: jax.Array     # (n_a,) kt + A1 ct
+    base: jax.Array      # (n_a, n_a) I + diag(kappa) G_c
+    W: jax.Array         # (n_a,) static loads, N
+    M: jax.Array         # (n_v, n_v) vehicle mass
+    C: jax.Array         # (n_v, n_v) suspension damping
+    pc: jax.Array        # (3,) predictor row c
+    pb: jax.Array        # (3,) predictor row b
+    adv: jax.Array       # (3, 4) advance rows
+
+
+def _step(c: _Constants, X: AxleState, inp: AxleInputs):
     """One collocation step of the coupled system: (state at t + dt, outputs at t)."""
-    phi_elem, inv_d, damping, phi_p, Gv, Ec, kt, ct, W, pc, pb, adv, A1, M, C = c
-    pe = phi_elem[inp.e]                               # (n_a, 4, m)
+    pe = c.phi_elem[inp.e]                             # (n_a, 4, m)
     phc = jnp.einsum("ji,jim->jm", inp.nn, pe)         # (n_a, m)
     phx = jnp.einsum("ji,jim->jm", inp.nx, pe)
-    cq, bq = _rows(pc, X.q), _rows(pb, X.q)
-    qh = inv_d * (cq + damping * bq)                   # q at tau without contact forces
-    cy, by = _rows(pc, X.y), _rows(pb, X.y)
-    hy = M @ cy + C @ by
-    yh = Gv @ hy                                       # vehicle at tau without tyre forces
-    bz = _rows(pb, X.z)
-    Bc = (phc * inv_d) @ phc.T
-    Bx = (phx * inv_d) @ phc.T
-    kappa = kt + A1 * ct
-    Gc = Ec.T @ Gv @ Ec
-    A = kappa[:, None] * (Bc + inp.rho) + (ct * inp.v)[:, None] * Bx
-    rhs = (kappa * (phc @ qh - Ec.T @ yh) + kt * inp.r
-           + ct * (-(phc @ bq) - bz + Ec.T @ by + inp.v * (phx @ qh) + inp.v * inp.dr))
-    n_a = kt.shape[0]
-    s = jnp.linalg.solve(jnp.eye(n_a) + A + kappa[:, None] * Gc, rhs - A @ W)
-    S = s + W
-    q_tau = qh - inv_d * (phc.T @ S)
-    y_tau = yh + Gv @ (Ec @ s)
-    z_tau = -inp.rho @ S
-    Xn = AxleState(_advance(adv, X.q, q_tau), _advance(adv, X.y, y_tau), _advance(adv, X.z, z_tau))
-    return Xn, (X.y, X.q @ phi_p.T)
+    cq, bq = _rows(c.pc, X.q), _rows(c.pb, X.q)
+    qh = c.inv_d * (cq + c.damping * bq)               # q at tau without contact forces
+    cy, by = _rows(c.pc, X.y), _rows(c.pb, X.y)
+    yh = _mv(c.Gv, _mv(c.M, cy) + _mv(c.C, by))        # vehicle at tau without tyre forces
+    bz = _rows(c.pb, X.z)
+    dof = jnp.array(c.dof)
+    phd = phc * c.inv_d
+    Bc = jnp.sum(phc[:, None, :] * phd[None, :, :], axis=-1)   # Phi_c D^-1 Phi_c'
+    Bx = jnp.sum(phx[:, None, :] * phd[None, :, :], axis=-1)   # Phi_x D^-1 Phi_c'
+    A = c.kappa[:, None] * (Bc + inp.rho) + (c.ct * inp.v)[:, None] * Bx
+    wq, xq, bw = jnp.sum(phc * qh, -1), jnp.sum(phx * qh, -1), jnp.sum(phc * bq, -1)
+    rhs = (c.kappa * (wq - yh[dof]) + c.kt * inp.r + c.ct * (-bw - bz + by[dof] + inp.v * (xq + inp.dr)))
+    s = _solve_small(c.base + A, rhs - _mv(A, c.W))
+    S = s + c.W
+    q_tau = qh - c.inv_d * jnp.sum(phc * S[:, None], axis=0)
+    y_tau = yh + _mv(c.GvE, s)
+    z_tau = -_mv(inp.rho, S)
+    Xn = AxleState(_advance(c.adv, X.q, q_tau), _advance(c.adv, X.y, y_tau), _advance(c.adv, X.z, z_tau))
+    probes = jnp.sum(X.q[:, None, :] * c.phi_p[None], axis=-1)  # (3, n_p)
+    return Xn, (X.y, probes)
 
 
 def crossing_axles(cm: ContactModel, flex, element_free, vm: VehicleMatrices, speed, acceleration, dt, *,
@@ -145,11 +188,14 @@ def crossing_axles(cm: ContactModel, flex, element_free, vm: VehicleMatrices, sp
     M, K, C = vm.mass, vm.stiffness, vm.damping
     Gv = jnp.linalg.inv(A0 * M + A1 * C + K)
     n_v, n_a = M.shape[0], off.shape[0]
-    Ec = jnp.zeros((n_v, n_a)).at[jnp.array(vm.contact_dof), jnp.arange(n_a)].set(1.0)
+    dof = jnp.array(vm.contact_dof)
+    Ec = jnp.zeros((n_v, n_a)).at[dof, jnp.arange(n_a)].set(1.0)
     kt, ct = vm.tyre_stiffness, vm.tyre_damping
-    phi_p = probe_shapes(cm, probes)
-    consts = (cm.phi_elem, inv_d, cm.damping, phi_p, Gv, Ec, kt, ct, vm.static_load, pc, pb,
-              sch.advance_rows, A1, M, C)
+    kappa = kt + A1 * ct
+    consts = _Constants(phi_elem=cm.phi_elem, inv_d=inv_d, damping=cm.damping, phi_p=probe_shapes(cm, probes),
+                        Gv=Gv, GvE=Gv[:, dof], dof=tuple(vm.contact_dof), kt=kt, ct=ct, kappa=kappa,
+                        base=jnp.eye(n_a) + kappa[:, None] * Gv[dof][:, dof], W=vm.static_load, M=M, C=C,
+                        pc=pc, pb=pb, adv=sch.advance_rows)
 
     # at rest in static equilibrium on the road under each axle at t = 0
     x0 = front_position(0.0, v0, a0, approach) - off

@@ -1,0 +1,199 @@
+"""Drive-by on rough roads: success rates of f1-f4 per method and road (issue: multi-axle).
+
+    python benchmarks/bench_residual.py [--samples 200] [--quick] [--out DIR]
+
+Scenario: the Jiubao preset bridge (5 spans, 325 m), ``presets.jiubao_tandem`` (the seed
+paper's test vehicle and a copy 9 m behind, 10 m/s), dt = 2 ms, the 40-mode basis with the
+static correction (the n_axles x n_axles contact flexibility), a 40 m approach and a 40 m exit
+run on the same road. Per sample one road, drawn by the FFT comb (``roughness.iso8608``,
+band 0.01-5 cycle/m, 0.05 m grid) from the sample's key, and white noise on every channel at
+SNR 60 dB with the 0 dBW reference (sigma = 10^(-60/20) = 1e-3 m/s^2, independent per channel).
+Methods, each blind (``identify_core``) on the analysed contact's time on the bridge:
+
+- ``body``: the single vehicle's body acceleration (today's drive-by record);
+- ``contact``: its contact-point acceleration recovered from that record;
+- ``residual``: the tandem's two contact points, aligned on position and subtracted;
+- ``bridge``: an accelerometer at mid-span of the second span during the single crossing
+  (the direct method, the upper bound).
+
+Success of mode n: the identified line nearest the FE free frequency f_n lies within 2 % of it
+(``batch.match_modes``, rule "nearest"). Roads: ISO 8608 grades A and B and the seed paper's
+Yang coefficients grade B. Writes DIR/residual_mc.json and DIR/residual_mc.png (success rate
+per mode per method per grade, with binomial 95 % intervals).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+jax.config.update("jax_enable_x64", True)
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from machine import machine  # noqa: E402
+
+from vcb_jax import presets  # noqa: E402
+from vcb_jax.batch.matching import match_modes  # noqa: E402
+from vcb_jax.crossing.axles import crossing_axles  # noqa: E402
+from vcb_jax.crossing.contact import contact_model, residual_flexibility  # noqa: E402
+from vcb_jax.fe.assembly import mesh  # noqa: E402
+from vcb_jax.fe.modal import modes  # noqa: E402
+from vcb_jax.identification.core import identify_core  # noqa: E402
+from vcb_jax.identification.residual import contact_accelerations, residual  # noqa: E402
+from vcb_jax.roads.roughness import iso8608  # noqa: E402
+from vcb_jax.vehicles import Tandem, vehicle_matrices  # noqa: E402
+
+METHODS = ("body", "contact", "residual", "bridge")
+ROADS = (("A", "iso"), ("B", "iso"), ("B", "yang"))
+
+
+def build(n_modes=40, dt=2e-3, approach=40.0, exit_run=40.0, snr_db=60.0):
+    """The per-sample function key -> (4 methods, 4) identified frequencies, and its setup."""
+    sc = presets.jiubao_tandem()
+    bridge, tandem = sc.bridge, sc.vehicle
+    single = Tandem((tandem.vehicles[0],), ())
+    L = float(bridge.length)
+    cm = contact_model(bridge, n_modes, True)
+    flex = residual_flexibility(bridge, n_modes, True)
+    ef = jnp.asarray(mesh(bridge).element_free)
+    vm2, vm1 = vehicle_matrices(tandem), vehicle_matrices(single)
+    v = float(tandem.speed)
+    gap = float(vm2.offsets[-1])
+    t_end = (approach + gap + L + exit_run) / v
+    n_t = int(round(t_end / dt)) + 1
+    start = -(approach + gap) - 1.0
+    length = approach + gap + L + exit_run + 2.0 + v * dt
+    probe = jnp.asarray([bridge.spans[0] + 0.5 * bridge.spans[1]])
+    t = np.arange(n_t) * dt
+    # the analysed contact's time on the bridge: front axle (single), rear contact (tandem)
+    w1 = np.flatnonzero((t * v - approach >= 0) & (t * v - approach <= L))
+    w2 = np.flatnonzero((t * v - approach - gap >= 0) & (t * v - approach - gap <= L))
+    w1, w2 = (int(w1[0]), int(w1[-1]) + 1), (int(w2[0]), int(w2[-1]) + 1)
+    spans = tuple(float(s) for s in bridge.spans)
+    sigma = 10.0 ** (-snr_db / 20.0)
+    veh = tandem.vehicles[0]
+    m, k, c = float(veh.mass), float(veh.stiffness), float(veh.damping)
+
+    def ident(x, source):
+        mass = m if source in ("vehicle", "contact") else np.nan
+        return identify_core(x, v, mass, k, c, dt=dt, spans=spans, n_modes=4, source=source).frequencies
+
+    def one(key, g0):
+        k_road, k1, k2, k3 = jax.random.split(key, 4)
+        prof = iso8608(k_road, g0, length, start=start, dx=0.05, method="fft")
+        run = dict(n_steps=n_t, profile=prof, approach=approach)
+        _, _, h2 = crossing_axles(cm, flex, ef, vm2, v, 0.0, dt, probes=jnp.zeros(0), **run)
+        _, _, h1 = crossing_axles(cm, flex, ef, vm1, v, 0.0, dt, probes=probe, **run)
+        body = h1.y[:, 2, 0] + sigma * jax.random.normal(k1, (n_t,))
+        acc2 = h2.y[:, 2] + sigma * jax.random.normal(k2, h2.y[:, 2].shape)
+        bridge_acc = h1.probes[:, 2, 0] + sigma * jax.random.normal(k3, (n_t,))
+        lp = 10.0
+        ca = contact_accelerations(acc2, dt, vm2, lowpass_hz=lp)
+        res = residual(ca, dt, v, vm2.offsets, (0, 1))
+        out = jnp.stack([ident(body[w1[0]:w1[1]], "vehicle"), ident(body[w1[0]:w1[1]], "contact"),
+                         ident(res[w2[0]:w2[1]], "recovered"), ident(bridge_acc[w1[0]:w1[1]], "bridge")])
+        finite = jnp.all(jnp.isfinite(h1.y)) & jnp.all(jnp.isfinite(h2.y))
+        return out, finite
+
+    fe = np.asarray(modes(bridge).omega[:4]) / (2 * np.pi)
+    setup = dict(n_modes=n_modes, dt=dt, approach_m=approach, exit_m=exit_run, snr_db=snr_db,
+                 noise_reference="0dBW", noise_sigma=sigma, n_steps=n_t, speed=v, gap_m=gap,
+                 fe_free_hz=fe.tolist(), window_single=w1, window_residual=w2,
+                 vehicle=dict(mass=m, stiffness=k, damping=c))
+    return jax.jit(jax.vmap(one, in_axes=(0, None))), fe, setup
+
+
+def binomial_ci(k, n):
+    """Wilson score 95 % interval of a success rate k/n."""
+    z = 1.959963984540054
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = k / n
+    den = 1 + z**2 / n
+    mid = (p + z**2 / (2 * n)) / den
+    half = z * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / den
+    return (float(mid - half), float(mid + half))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=200)
+    ap.add_argument("--chunk", type=int, default=20)
+    ap.add_argument("--quick", action="store_true", help="smoke run: 4 samples, grade A only")
+    ap.add_argument("--out", default=str(pathlib.Path(__file__).parent / "results"))
+    args = ap.parse_args(argv)
+    n = 4 if args.quick else args.samples
+    chunk = min(args.chunk, n)
+    roads = ROADS[:1] if args.quick else ROADS
+    from vcb_jax.roads.roughness import reference_psd
+
+    fn, fe, setup = build()
+    info = machine()
+    results = {}
+    t_all = time.perf_counter()
+    for grade, coeff in roads:
+        g0 = float(reference_psd(grade, coeff))
+        keys = jax.random.split(jax.random.PRNGKey(2026), n)
+        freqs, finite = [], []
+        t0 = time.perf_counter()
+        for lo in range(0, n, chunk):
+            f, ok = fn(keys[lo:lo + chunk], g0)
+            freqs.append(np.asarray(f)), finite.append(np.asarray(ok))
+            print(f"  {coeff} {grade}: {min(lo + chunk, n)}/{n}", file=sys.stderr, flush=True)
+        freqs, finite = np.concatenate(freqs), np.concatenate(finite)
+        entry = dict(reference_psd=g0, wall_s=time.perf_counter() - t0, diverged=int(np.sum(~finite)),
+                     methods={})
+        for j, meth in enumerate(METHODS):
+            mt = match_modes(freqs[:, j], fe, 0.02, rule="nearest")
+            k = mt.success.sum(axis=0)
+            entry["methods"][meth] = dict(success=(k / n).tolist(), count=k.tolist(),
+                                          ci95=[binomial_ci(int(x), n) for x in k],
+                                          median_error=np.nanmedian(np.abs(mt.error), axis=0).tolist())
+        b, r = entry["methods"]["bridge"]["success"], entry["methods"]["residual"]["success"]
+        entry["residual_over_bridge"] = [ri / bi if bi > 0 else float("nan") for ri, bi in zip(r, b)]
+        results[f"{coeff}-{grade}"] = entry
+        print(f"{coeff} grade {grade} ({n} samples, {entry['wall_s']:.0f} s, {entry['diverged']} diverged):")
+        for meth in METHODS:
+            print(f"  {meth:9s} " + "  ".join(f"f{i + 1} {100 * s:5.1f} %"
+                                               for i, s in enumerate(entry["methods"][meth]["success"])))
+    out = dict(benchmark="residual_mc", samples=n, setup=setup, results=results, machine=info,
+               total_wall_s=time.perf_counter() - t_all)
+    path = pathlib.Path(args.out)
+    path.mkdir(parents=True, exist_ok=True)
+    name = "residual_mc_quick" if args.quick else "residual_mc"
+    (path / f"{name}.json").write_text(json.dumps(out, indent=1))
+    _figure(results, n, path / f"{name}.png")
+    print(f"wrote {path / (name + '.json')}")
+
+
+def _figure(results, n, file):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 3.6), sharey=True, squeeze=False)
+    for ax, (road, entry) in zip(axes[0], results.items()):
+        for j, meth in enumerate(METHODS):
+            s = np.asarray(entry["methods"][meth]["success"]) * 100
+            ci = np.asarray(entry["methods"][meth]["ci95"]) * 100
+            x = np.arange(4) + (j - 1.5) * 0.2
+            ax.bar(x, s, width=0.2, label=meth, yerr=[s - ci[:, 0], ci[:, 1] - s], capsize=2)
+        ax.set_xticks(range(4), [f"f{i + 1}" for i in range(4)])
+        ax.set_title(f"{road} ({n} roads)")
+        ax.set_ylim(0, 105)
+    axes[0][0].set_ylabel("identified within 2 % (%)")
+    axes[0][-1].legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(file, dpi=120)
+
+
+if __name__ == "__main__":
+    main()
