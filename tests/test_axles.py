@@ -23,15 +23,15 @@ from vcb_jax.vehicles import HalfCar, QuarterCar, Tandem, axle_offsets
 # symmetric eigensolver: eigenvalue errors ~ eps * lambda_max, i.e. relative errors in the
 # lowest modes up to eps * lambda_max / lambda_min = 9e-10 for the 20-element yang2004 girder
 # (lambda_max / lambda_min = 4.1e6). Measured (max |difference| / max |oracle|): vehicle
-# acceleration and contact force 1e-12 to 3e-11, mid-span bridge acceleration 1e-10 to
-# 7e-10 (the larger with Newmark, whose high modes keep ringing after the exit). The bound
+# acceleration and contact force 8e-13 to 1.3e-11, mid-span bridge acceleration 1.4e-10
+# (Wilson) and 4.4e-10 (Newmark, which does not damp the high modes). The bound
 # 5e-9 is that roundoff scale with margin for other LAPACK builds; any modelling difference
 # (a contact, damper, road, initial-state or timing term) shows at 1e-4 or more.
 # ---------------------------------------------------------------------------------------------
 
 TOL = 5e-9
 SPAN = 25.0  # yang2004
-DT = 4e-3
+DT = 5e-3
 APPROACH = 3.0
 
 
@@ -48,19 +48,18 @@ def _half_car(**kw):
     return HalfCar(**(base | kw))
 
 
-# (a) accelerating quarter car, (b) three-axle half car braking and run past the rear axle's
-# exit (free vibration, every axle back on the road), (c) a two-axle half car towing a 1-DOF
-# vehicle, with Newmark: together they exercise every term of the coupled step.
+# (a) an accelerating quarter car run past its exit (free vibration, the axle back on the
+# road), Wilson-theta; (b, c) a braking tandem of a three-axle half car and a 1-DOF vehicle,
+# Newmark, until every axle is on the bridge. Together they exercise every term of the
+# coupled step. The half car is checked inside the tandem (its DOFs come first, and both go
+# through the same vehicle_matrices and kernel): one XLA compile of the crossing fewer.
 CASES = {
     "quarter-car": (QuarterCar(body_mass=1000.0, axle_mass=120.0, suspension_stiffness=4e4,
                                suspension_damping=2e3, tyre_stiffness=5e5, tyre_damping=300.0,
-                               speed=10.0, acceleration=0.5), 1.6, "wilson"),
-    "half-car-3-axles": (_half_car(acceleration=-1.0), 3.4, "wilson"),
-    "tandem": (Tandem(vehicles=(_half_car(axle_positions=(2.0, -2.0), axle_masses=600.0,
-                                          suspension_stiffness=4e5, suspension_damping=6e3,
-                                          tyre_stiffness=2e6, tyre_damping=600.0),
-                                vcb.Vehicle.from_damping_ratio(1200.0, 5e5, 0.1, speed=12.0)),
-                      gaps=(3.0,)), 1.6, "newmark"),
+                               speed=10.0, acceleration=0.5), 2.8, "wilson"),
+    "tandem-half-car-3-axles": (Tandem(vehicles=(_half_car(acceleration=-1.0),
+                                                 vcb.Vehicle.from_damping_ratio(1200.0, 5e5, 0.1, speed=12.0)),
+                                       gaps=(3.0,)), 1.6, "newmark"),
 }
 
 
@@ -80,24 +79,25 @@ def test_modal_kernel_equals_direct_fe(case):
     n_a = len(axle_offsets(vehicle))
     assert np.shape(res.contact_force) == ref["contact_force"].shape == (n_t, n_a)
     np.testing.assert_allclose(np.asarray(res.x), ref["x"], rtol=0, atol=1e-12)
-    # the run reaches every axle onto the bridge: the deck feels each of them
-    assert np.all(np.ptp(ref["contact_force"], axis=0) > 0)
+    assert np.all(ref["x"][-1] > 0)  # every axle has reached the bridge
     for key in ("vehicle_acc", "contact_force", "bridge_acc"):
         assert _rel_max(getattr(res, key), ref[key]) < TOL, key
 
 
 def test_direct_fe_oracles_agree_for_one_contact():
     """The coupled oracle with a 1-DOF Vehicle is the single-contact oracle (reference.crossing_numpy),
-    which eliminates the vehicle and the contact force instead: no eigen-decomposition on
-    either side, so they agree to the dense/banded solves' roundoff (measured 1e-13; bound
-    1e-10)."""
+    which eliminates the vehicle and the contact force instead. No eigen-decomposition on
+    either side: they differ by the roundoff of a dense LU against a banded Cholesky solve of
+    the same badly scaled system (the near-rigid slip DOFs), measured 1e-13 (vehicle, contact
+    force) to 2e-11 (bridge acceleration); the bound 1e-9 keeps a 50x margin, far below the
+    1e-4 of any modelling difference."""
     bridge = presets.yang2004().bridge
     vehicle = vcb.Vehicle.from_damping_ratio(1200.0, 5e5, 0.1, speed=10.0, acceleration=0.8)
     road = iso8608(jax.random.PRNGKey(3), "C", 40.0)
-    n_t = 400
+    n_t = 300
     a = crossing_axles_numpy(bridge, vehicle, DT, n_steps=n_t, probes=(SPAN / 2, 6.0), roughness=road)
     b = crossing_numpy(bridge, vehicle, DT, n_steps=n_t, probes=(SPAN / 2, 6.0), roughness=road)
     for key in ("vehicle_disp", "vehicle_acc", "contact_force"):
-        assert _rel_max(a[key][:, 0], b[key]) < 1e-10, key
+        assert _rel_max(a[key][:, 0], b[key]) < 1e-9, key
     for key in ("bridge_disp", "bridge_acc"):
-        assert _rel_max(a[key], b[key]) < 1e-10, key
+        assert _rel_max(a[key], b[key]) < 1e-9, key

@@ -34,15 +34,15 @@ from vcb_jax.vehicles import vehicle_matrices
 __all__ = ["crossing_axles_numpy"]
 
 
-def _road(profile: Profile | None, x):
-    """Road height and slope at x (m), linear between the profile's samples (0 when smooth)."""
-    if profile is None:
+def _road(road, x):
+    """Road height and slope at x (m), linear between the samples of ``road`` = (x, r, slope)
+    NumPy arrays of a Profile (0 when None: smooth)."""
+    if road is None:
         return np.zeros_like(x), np.zeros_like(x)
-    px = np.asarray(profile.x, float)
+    px, r, sl = road
     s = np.clip((x - px[0]) / (px[1] - px[0]), 0.0, px.size - 1.000001)
     i = np.floor(s).astype(int)
     w = s - i
-    r, sl = np.asarray(profile.r, float), np.asarray(profile.slope, float)
     return r[i] * (1 - w) + r[i + 1] * w, sl[i] * (1 - w) + sl[i + 1] * w
 
 
@@ -112,11 +112,13 @@ def crossing_axles_numpy(bridge: Bridge, vehicle, dt, *, n_steps: int, probes=()
     E[np.arange(n_a), n_b + np.asarray(vm.contact_dof)] = 1.0
     kappa = kt + A1 * ct
 
+    road = None if roughness is None else tuple(np.asarray(a, float) for a in
+                                                (roughness.x, roughness.r, roughness.slope))
     probes = np.atleast_1d(np.asarray(probes, float)).reshape(-1)
     p_n, _ = _shape_vectors(ms, pos, probes)                     # (n_p, n_b)
 
     # initial state: bridge at rest and undeflected, vehicle in static equilibrium on the road
-    r0, dr0 = _road(roughness, -ap - off)
+    r0, dr0 = _road(road, -ap - off)
     Et = E[:, n_b:].T                                            # (n_v, n_a) tyre -> DOF map
     state = np.zeros((3, n))                                     # rows u, v, a
     state[0, n_b:] = np.linalg.solve(Kv + (Et * kt) @ Et.T, Et @ (kt * r0))
@@ -130,7 +132,7 @@ def crossing_axles_numpy(bridge: Bridge, vehicle, dt, *, n_steps: int, probes=()
         t = k * dt + tau
         v = v0 + a0 * t
         x = -ap + v0 * t + 0.5 * a0 * t**2 - off                 # (n_a,) axles at tau
-        r, dr = _road(roughness, x)
+        r, dr = _road(road, x)
         nb, dnb = _shape_vectors(ms, pos, x)                     # (n_a, n_b)
         N = np.zeros((n_a, n))
         N[:, :n_b] = nb
