@@ -11,6 +11,8 @@ Measured, in one process, on the same machine:
 - forward: median of 10 jitted ``simulate`` runs (``block_until_ready``), every mode, on
   one bridge (its modal model is cached after the first call), and again with a new bridge
   each call (ks perturbed by 1e-9: eigen-analysis, buckling check and crossing);
+- two contacts: ``presets.jiubao_tandem``'s pair (the vehicle and a copy 9 m behind) on the
+  multi-contact kernel against the single contact, same steps, in alternation (paired ratio);
 - NumPy baseline: ``reference.crossing_numpy`` (direct FE, banded Cholesky, median of 5),
   timed in alternation with the forward (5 rounds of 2 forward runs and 1 NumPy run, so both
   see the same load of a shared machine), and the speed-up as the ratio of the medians and as
@@ -192,6 +194,23 @@ def main(argv=None):
                           buckling_check_first_call_s=t_check,
                           total_s=t_first - fwd["median_s"] + t_check)
     res["forward_full"] = fwd  # simulate() on one bridge: its modal model is cached
+    # two contacts (presets.jiubao_tandem: the test vehicle and a copy 9 m behind) against the
+    # single contact, the same number of steps, in alternation
+    from vcb_jax.presets import jiubao_tandem
+    from vcb_jax.vehicles import Tandem
+
+    tandem = Tandem((vehicle, vehicle), (jiubao_tandem().vehicle.gaps[0],))
+    t_same = (n_t - 1) * dt
+
+    def forward_tandem():
+        return vcb.simulate(bridge, tandem, dt, probes=probes, t_end=t_same)
+
+    first_call(forward_tandem)
+    two = interleaved(dict(one=(forward, 2), two=(forward_tandem, 2)), 3 if quick else 5)
+    res["forward_two_contacts"] = dict(one=two["one"][1], two=two["two"][1],
+                                       ratio_of_medians=two["two"][1]["median_s"] / two["one"][1]["median_s"],
+                                       paired_ratio=paired_ratio(two["two"][1], two["one"][1]),
+                                       gap_m=float(tandem.gaps[0]))
     # a new bridge every call: the eigen-analysis and buckling check run each time
     ks0 = float(bridge.section.ks)
     fresh = iter(ks0 * (1.0 + 1e-9 * np.arange(1, 100)))
@@ -304,6 +323,8 @@ def report(res, path):
         ("forward, every mode (jit)", f"{f['median_s'] * 1e3:.1f} ms (min {f['min_s'] * 1e3:.1f})"),
         ("forward, new bridge each call", f"{res['forward_full_new_bridge']['median_s'] * 1e3:.1f} ms "
                                           f"(modal analysis + buckling check + crossing)"),
+        ("two contacts (tandem), every mode", f"{res['forward_two_contacts']['two']['median_s'] * 1e3:.1f} ms = "
+         f"{res['forward_two_contacts']['paired_ratio']:.2f}x one contact (paired, same steps)"),
         ("NumPy direct FE", f"{n['median_s'] * 1e3:.1f} ms (min {n['min_s'] * 1e3:.1f})"),
         ("speed-up vs NumPy", f"{res['speedup_vs_numpy']['median']:.1f}x median, "
                               f"{res['speedup_vs_numpy']['paired_median']:.1f}x paired, "

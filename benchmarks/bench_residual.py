@@ -54,10 +54,12 @@ METHODS = ("body", "contact", "residual", "bridge")
 ROADS = (("A", "iso"), ("B", "iso"), ("B", "yang"))
 
 
-def build(n_modes=40, dt=2e-3, approach=40.0, exit_run=40.0, snr_db=60.0):
-    """The per-sample function key -> (4 methods, 4) identified frequencies, and its setup."""
+def build(n_modes=40, dt=2e-3, approach=40.0, exit_run=40.0, snr_db=60.0, tandem=None):
+    """The per-sample function key -> (4 methods, 4) identified frequencies, and its setup
+    (``tandem``: the residual's vehicles, default ``presets.jiubao_tandem``; the single-axle
+    methods use its first vehicle)."""
     sc = presets.jiubao_tandem()
-    bridge, tandem = sc.bridge, sc.vehicle
+    bridge, tandem = sc.bridge, (sc.vehicle if tandem is None else tandem)
     single = Tandem((tandem.vehicles[0],), ())
     L = float(bridge.length)
     cm = contact_model(bridge, n_modes, True)
@@ -140,7 +142,8 @@ def main(argv=None):
     t_all = time.perf_counter()
     for grade, coeff in roads:
         g0 = float(reference_psd(grade, coeff))
-        keys = jax.random.split(jax.random.PRNGKey(2026), n)
+        # one independent road per sample and grade (not one road scaled between grades)
+        keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(2026), ROADS.index((grade, coeff))), n)
         freqs, finite = [], []
         t0 = time.perf_counter()
         for lo in range(0, n, chunk):
@@ -185,7 +188,8 @@ def _figure(results, n, file):
             s = np.asarray(entry["methods"][meth]["success"]) * 100
             ci = np.asarray(entry["methods"][meth]["ci95"]) * 100
             x = np.arange(4) + (j - 1.5) * 0.2
-            ax.bar(x, s, width=0.2, label=meth, yerr=[s - ci[:, 0], ci[:, 1] - s], capsize=2)
+            err = np.clip([s - ci[:, 0], ci[:, 1] - s], 0, None)
+            ax.bar(x, s, width=0.2, label=meth, yerr=err, capsize=2)
         ax.set_xticks(range(4), [f"f{i + 1}" for i in range(4)])
         ax.set_title(f"{road} ({n} roads)")
         ax.set_ylim(0, 105)

@@ -35,9 +35,9 @@ import numpy as np
 
 from vcb_jax.identification.contact import contact_acceleration, contact_displacement, contact_response
 from vcb_jax.identification.core import Identification, identify_core
-from vcb_jax.identification.residual import bridge_window, contact_accelerations, residual
 from vcb_jax.identification.pairing import Pairs, line_scores, pair_peaks, select_lines, unpaired_mask
 from vcb_jax.identification.peaks import Peaks, find_peaks
+from vcb_jax.identification.residual import bridge_window, contact_accelerations, residual
 from vcb_jax.identification.settings import Settings, concrete_dt
 from vcb_jax.identification.spans import band_limits, crossed_spans, pair_spacing
 from vcb_jax.identification.spectrum import Spectrum, amplitude_spectrum, window_lobe
