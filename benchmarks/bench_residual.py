@@ -54,7 +54,7 @@ METHODS = ("body", "contact", "residual", "bridge")
 ROADS = (("A", "iso"), ("B", "iso"), ("B", "yang"))
 
 
-def build(n_modes=40, dt=2e-3, approach=40.0, exit_run=40.0, snr_db=60.0, tandem=None):
+def build(n_modes=40, dt=2e-3, approach=40.0, exit_run=40.0, snr_db=60.0, tandem=None, mask_residual=False):
     """The per-sample function key -> (4 methods, 4) identified frequencies, and its setup
     (``tandem``: the residual's vehicles, default ``presets.jiubao_tandem``; the single-axle
     methods use its first vehicle)."""
@@ -100,7 +100,8 @@ def build(n_modes=40, dt=2e-3, approach=40.0, exit_run=40.0, snr_db=60.0, tandem
         ca = contact_accelerations(acc2, dt, vm2, lowpass_hz=lp)
         res = residual(ca, dt, v, vm2.offsets, (0, 1))
         out = jnp.stack([ident(body[w1[0]:w1[1]], "vehicle"), ident(body[w1[0]:w1[1]], "contact"),
-                         ident(res[w2[0]:w2[1]], "recovered"), ident(bridge_acc[w1[0]:w1[1]], "bridge")])
+                         ident(res[w2[0]:w2[1]], "vehicle" if mask_residual else "recovered"),
+                         ident(bridge_acc[w1[0]:w1[1]], "bridge")])
         finite = jnp.all(jnp.isfinite(h1.y)) & jnp.all(jnp.isfinite(h2.y))
         return out, finite
 
