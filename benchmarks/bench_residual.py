@@ -131,7 +131,12 @@ def main(argv=None):
     ap.add_argument("--chunk", type=int, default=20)
     ap.add_argument("--quick", action="store_true", help="smoke run: 4 samples, grade A only")
     ap.add_argument("--out", default=str(pathlib.Path(__file__).parent / "results"))
+    ap.add_argument("--figure", metavar="JSON", help="only redraw the figure of a results file")
     args = ap.parse_args(argv)
+    if args.figure:
+        d = json.loads(pathlib.Path(args.figure).read_text())
+        _figure(d["results"], d["samples"], pathlib.Path(args.figure).with_suffix(".png"))
+        return
     n = 4 if args.quick else args.samples
     chunk = min(args.chunk, n)
     roads = ROADS[:1] if args.quick else ROADS
@@ -195,8 +200,9 @@ def _figure(results, n, file):
         ax.set_title(f"{road} ({n} roads)")
         ax.set_ylim(0, 105)
     axes[0][0].set_ylabel("identified within 2 % (%)")
-    axes[0][-1].legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=len(METHODS), fontsize=9, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.9))
     fig.savefig(file, dpi=120)
 
 

@@ -25,9 +25,10 @@ jax.config.update("jax_enable_x64", True)
 
 from vcb_jax.fe.modal import buckling_load, mode_shapes, natural_frequencies  # noqa: E402
 from vcb_jax.model import Bridge, Profile, Section, Vehicle  # noqa: E402
+from vcb_jax.vehicles import HalfCar, QuarterCar, Tandem  # noqa: E402
 
-__all__ = ["Section", "Bridge", "Vehicle", "Profile", "natural_frequencies", "buckling_load",
-           "mode_shapes"]
+__all__ = ["Section", "Bridge", "Vehicle", "QuarterCar", "HalfCar", "Tandem", "Profile",
+           "natural_frequencies", "buckling_load", "mode_shapes"]
 from vcb_jax.crossing.simulate import Response, simulate  # noqa: E402
 
 __all__ += ["simulate", "Response"]
