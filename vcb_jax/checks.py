@@ -97,7 +97,7 @@ def number(where, field, value, *, low=None, low_inclusive=False, high=None, hig
 def integer(where, field, value, *, low=None, high=None) -> int:
     """Check an integer (a bool, a float such as 5.0 or a string is refused); returns it as int."""
     name = _name(where, field)
-    rng = _range_text(field, low, True, high, True)
+    rng = f">= {low}" if high is None and low is not None else _range_text(field, low, True, high, True)
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise ValueError(f"{name} = {value!r} is not an integer ({type(value).__name__}); allowed: "
                          f"integer {rng}")
@@ -131,13 +131,18 @@ def real_sequence(where, field, value, *, min_len=1, max_len=None, low=None, low
         value = value.tolist()
     if not isinstance(value, (list, tuple)):
         raise ValueError(f"{name} = {value!r} is not a list ({type(value).__name__}); allowed: {allowed}")
+    if len(value) == 0 < min_len:
+        raise ValueError(f"{name} = {value!r} is empty; allowed: {allowed}")
     if len(value) < min_len or (max_len is not None and len(value) > max_len):
         raise ValueError(f"{name} = {value!r} has {len(value)} element(s); allowed: {allowed}")
     for v in value:
         if is_traced(v) or isinstance(v, _REFUSED) or not isinstance(v, (numbers.Real, np.integer, np.floating)):
             raise ValueError(f"{name} = {value!r} contains {v!r}, not a number; allowed: {allowed}")
         if values:
-            number(where, field, v, low=low, low_inclusive=low_inclusive, allowed=allowed, unit=unit)
+            try:
+                number(where, field, v, low=low, low_inclusive=low_inclusive, allowed=allowed, unit=unit)
+            except ValueError:
+                raise ValueError(f"{name} contains {v!r}, out of range; allowed: {allowed}") from None
     try:
         return tuple(float(v) for v in value)
     except OverflowError:  # an int beyond the float range
