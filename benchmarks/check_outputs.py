@@ -25,8 +25,11 @@ RUNS = {
     "identify_jiubao.json": (["identify", "--preset", "jiubao", "--no-figures"], "identify.json"),
     "paper_quick.json": (["paper", "--quick"], "results.json"),
 }
-# measured on the machine, not computed: wall-clock timings, paths and the machine
-SKIP = {"timings_s", "files", "machine", "wall_s", "first_call_s", "modal_analysis_s"}
+# measured on the machine, not computed: wall-clock timings, paths and the machine; and the
+# bookkeeping added after the reference was made (provenance: version, commit, time; whether a
+# paper run is complete and which studies it kept), which holds no computed number
+SKIP = {"timings_s", "files", "machine", "wall_s", "first_call_s", "modal_analysis_s", "provenance",
+        "complete", "studies_kept"}
 TIMING_COLUMNS = ("wall time", "modal analysis (s)", "incl. compile")
 
 
