@@ -47,6 +47,7 @@ from vcb_jax.fe.assembly import mesh  # noqa: E402
 from vcb_jax.fe.modal import modes  # noqa: E402
 from vcb_jax.identification.core import identify_core  # noqa: E402
 from vcb_jax.identification.residual import contact_accelerations, residual  # noqa: E402
+from vcb_jax.montecarlo.results import binomial_interval  # noqa: E402
 from vcb_jax.roads.roughness import iso8608  # noqa: E402
 from vcb_jax.vehicles import Tandem, vehicle_matrices  # noqa: E402
 
@@ -113,18 +114,6 @@ def build(n_modes=40, dt=2e-3, approach=40.0, exit_run=40.0, snr_db=60.0, tandem
     return jax.jit(jax.vmap(one, in_axes=(0, None))), fe, setup
 
 
-def binomial_ci(k, n):
-    """Wilson score 95 % interval of a success rate k/n."""
-    z = 1.959963984540054
-    if n == 0:
-        return (float("nan"), float("nan"))
-    p = k / n
-    den = 1 + z**2 / n
-    mid = (p + z**2 / (2 * n)) / den
-    half = z * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / den
-    return (float(mid - half), float(mid + half))
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=200)
@@ -163,7 +152,7 @@ def main(argv=None):
             mt = match_modes(freqs[:, j], fe, 0.02, rule="nearest")
             k = mt.success.sum(axis=0)
             entry["methods"][meth] = dict(success=(k / n).tolist(), count=k.tolist(),
-                                          ci95=[binomial_ci(int(x), n) for x in k],
+                                          ci95=[binomial_interval(int(x), n) for x in k],
                                           median_error=np.nanmedian(np.abs(mt.error), axis=0).tolist())
         b, r = entry["methods"]["bridge"]["success"], entry["methods"]["residual"]["success"]
         entry["residual_over_bridge"] = [ri / bi if bi > 0 else float("nan") for ri, bi in zip(r, b)]

@@ -314,3 +314,20 @@ def test_host_device_split_only_before_the_backend_starts(monkeypatch):
     assert cmd.split_host(1) is None
     with pytest.raises(UsageError, match="--host-devices = 0"):
         cmd.split_host(0)
+
+
+def test_binomial_interval_is_wilsons():
+    """Wilson (1927) at z = 1.96: k = 0 of n gives [0, z^2 / (n + z^2)] exactly; k = n/2 of
+    200 gives 0.5 -/+ 0.06864 (the score formula by hand); the interval narrows like 1/sqrt(n)
+    (the ratio of widths at n = 100 and 400 is 2 (1 + z^2/400) / (1 + z^2/100) x
+    sqrt(1 + z^2/100) / sqrt(1 + z^2/400) = 1.972)."""
+    from vcb_jax.montecarlo.results import binomial_interval
+
+    z = 1.959963984540054
+    lo, hi = binomial_interval(0, 200)
+    assert lo == 0.0 and hi == pytest.approx(z**2 / (200 + z**2), rel=1e-12)
+    lo, hi = binomial_interval(100, 200)
+    assert lo == pytest.approx(0.431361, abs=1e-6) and hi == pytest.approx(0.568639, abs=1e-6)
+    w1, w4 = (np.diff(binomial_interval(n // 2, n))[0] for n in (100, 400))
+    ratio = 2 * (1 + z**2 / 400) / (1 + z**2 / 100) * np.sqrt((1 + z**2 / 100) / (1 + z**2 / 400))
+    assert w1 / w4 == pytest.approx(ratio, rel=1e-12)

@@ -306,6 +306,11 @@ def _print(scenario, results, labels, name):
         print(f"{(lab or 'success, spread'):>18} " + " ".join(f"{c:>13}" for c in cells)
               + f" {100 * r.all_success_rate:5.1f}%")
     print("(each cell: success rate, then the std of the relative error of the successes, %)")
+    for r, lab in zip(results, labels):
+        ci = r.success_interval
+        print(f"{(lab or 'success') + ' 95 % interval':>18} " + " ".join(
+            f"{f'{100 * lo:.1f}-{100 * hi:.1f}%':>13}" for lo, hi in ci)
+              + f"  (Wilson, {r.n_samples} samples)")
     note = diverged_note(results)
     if note:
         print(f"diverged: {note}; a diverged crossing counts as a failure in the success rates")

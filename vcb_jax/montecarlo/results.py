@@ -14,7 +14,7 @@ from vcb_jax import batch, io
 from vcb_jax.batch import Matching
 from vcb_jax.montecarlo.plan import DEFAULT_TOLERANCE
 
-__all__ = ["MCResult", "save_runs", "load", "match_modes"]
+__all__ = ["MCResult", "save_runs", "load", "match_modes", "binomial_interval"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,6 +61,12 @@ class MCResult:
         return self.success.mean(axis=0)
 
     @property
+    def success_interval(self) -> np.ndarray:
+        """(n_modes, 2) Wilson score 95 % interval of each success rate (``binomial_interval``)."""
+        k = self.success.sum(axis=0)
+        return np.array([binomial_interval(int(x), self.n_samples) for x in k]).reshape(-1, 2)
+
+    @property
     def all_success_rate(self) -> float:
         """Fraction of samples identifying every mode within the tolerance."""
         return float(np.all(self.success, axis=1).mean())
@@ -103,6 +109,7 @@ class MCResult:
                 "tolerance": float(self.tolerance),
                 "fe_frequencies_hz": lst(self.fe_frequencies),
                 "success_rate": lst(self.success_rate),
+                "success_ci95": [lst(row) for row in self.success_interval],
                 "all_modes_success_rate": self.all_success_rate,
                 "found_rate": lst(self.found_rate),
                 "error_mean": lst(self.error_mean), "error_std": lst(self.error_std),
@@ -128,6 +135,21 @@ class MCResult:
                                timings=np.array(json.dumps(self.timings))))
         io.write_json(js, self.to_dict(), stamp=True)
         return npz, js
+
+
+def binomial_interval(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval (Wilson 1927) of a success rate k / n at z (default 95 %); it
+    stays inside [0, 1] and is not empty at k = 0 or k = n, where the normal approximation
+    fails. (nan, nan) for n = 0."""
+    if n <= 0:
+        return (float("nan"), float("nan"))
+    p = k / n
+    den = 1.0 + z**2 / n
+    mid = (p + z**2 / (2 * n)) / den
+    half = z * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / den
+    lo = 0.0 if k == 0 else max(0.0, mid - half)   # exactly 0 (1) at the ends, not rounding
+    hi = 1.0 if k == n else min(1.0, mid + half)
+    return (float(lo), float(hi))
 
 
 def _nan_stat(fn, a):
