@@ -12,17 +12,17 @@ Displacements are measured from static equilibrium on level rigid ground, up +.
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vcb_jax.model import Vehicle, concrete_float
+from vcb_jax.checks import number, real_sequence
+from vcb_jax.model import Vehicle
 
 __all__ = ["GRAVITY", "QuarterCar", "HalfCar", "Tandem", "VehicleMatrices", "vehicle_matrices",
-           "n_axles", "n_dofs", "axle_offsets", "is_multi", "dof_names", "AnyVehicle"]
+           "axle_offsets", "is_multi", "dof_names", "AnyVehicle"]
 
 GRAVITY = 9.81  # m/s^2 (VBI-2D and the seed paper use 9.81)
 
@@ -32,27 +32,18 @@ def _traced(value):
 
 
 def _positive(cls, field, value, *, zero_ok=False):
-    """ValueError naming the field unless every concrete entry of ``value`` is finite and > 0
-    (>= 0 with ``zero_ok``); traced values pass (checked by ``Response.finite`` downstream)."""
-    if isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{cls}.{field} = {value!r} is a bool; allowed: a number")
-    if _traced(value):
-        return
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{cls}.{field} = {value!r} is not a number") from None
-    ok = np.all(np.isfinite(arr)) and (np.all(arr >= 0) if zero_ok else np.all(arr > 0))
-    if not ok:
-        rng = f"0 <= {field}" if zero_ok else f"0 < {field}"
-        raise ValueError(f"{cls}.{field} = {value!r} is out of range; allowed: {rng} (finite)")
+    """``checks.number`` (> 0, or >= 0 with ``zero_ok``) of a value or of each entry of a
+    per-axle list; traced values pass (``Response.finite`` flags them downstream)."""
+    if isinstance(value, (list, tuple)):
+        if not _traced(value):
+            real_sequence(cls, field, value, low=0.0, low_inclusive=zero_ok)
+    else:
+        number(cls, field, value, low=0.0, low_inclusive=zero_ok)
 
 
 def _check_motion(cls, speed, acceleration):
-    _positive(cls, "speed", speed)
-    a = concrete_float(acceleration)
-    if concrete_float(acceleration) is not None and not math.isfinite(a):
-        raise ValueError(f"{cls}.acceleration = {acceleration!r} is out of range; allowed: a finite number")
+    number(cls, "speed", speed, low=0.0, unit="m/s")
+    number(cls, "acceleration", acceleration, unit="m/s^2")
 
 
 @jax.tree_util.register_dataclass
@@ -168,8 +159,8 @@ class Tandem:
         if g.ndim == 1 and g.size != len(vs) - 1:
             raise ValueError(f"Tandem.gaps has {g.size} values for {len(vs)} vehicles; allowed: "
                              f"{len(vs) - 1} (one between each pair)")
-        if g.ndim == 1 and not (np.all(np.isfinite(g)) and np.all(g > 0)):
-            raise ValueError(f"Tandem.gaps = {self.gaps!r} is out of range; allowed: 0 < gap (m, finite)")
+        if g.ndim == 1:
+            number("Tandem", "gaps", g, low=0.0, unit="m")
 
     @property
     def speed(self):
@@ -269,31 +260,6 @@ def vehicle_matrices(vehicle: AnyVehicle) -> VehicleMatrices:
 def is_multi(vehicle) -> bool:
     """True for the vehicles of this module (their Response histories carry a DOF/axle axis)."""
     return isinstance(vehicle, (QuarterCar, HalfCar, Tandem))
-
-
-def n_axles(vehicle) -> int:
-    return len(vehicle_matrices_static(vehicle)[1])
-
-
-def n_dofs(vehicle) -> int:
-    return vehicle_matrices_static(vehicle)[0]
-
-
-def vehicle_matrices_static(vehicle):
-    """(n_dof, contact_dof) without building the matrices."""
-    n, dofs = 0, []
-    for v in _members(vehicle):
-        if isinstance(v, HalfCar):
-            k = int(np.shape(v.axle_positions)[-1])
-            dofs.extend(n + 2 + j for j in range(k))
-            n += 2 + k
-        elif isinstance(v, QuarterCar):
-            dofs.append(n + 1)
-            n += 2
-        else:
-            dofs.append(n)
-            n += 1
-    return n, tuple(dofs)
 
 
 def axle_offsets(vehicle) -> np.ndarray:
