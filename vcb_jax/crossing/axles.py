@@ -24,7 +24,7 @@ import jax.numpy as jnp
 
 from vcb_jax.crossing.contact import ContactModel, contact_shapes, probe_shapes, profile_at
 from vcb_jax.crossing.kernel import default_block
-from vcb_jax.crossing.schemes import scheme
+from vcb_jax.crossing.schemes import Scheme, scheme
 from vcb_jax.vehicles import VehicleMatrices
 
 __all__ = ["AxleState", "AxleInputs", "AxleHistories", "crossing_axles", "front_position"]
@@ -62,15 +62,6 @@ def front_position(t, speed, acceleration, approach):
     return -approach + speed * t + 0.5 * acceleration * t**2
 
 
-def _rows(c, X):
-    return c[0] * X[0] + c[1] * X[1] + c[2] * X[2]
-
-
-def _advance(adv, X, u_tau):
-    return jnp.stack([adv[i, 0] * X[0] + adv[i, 1] * X[1] + adv[i, 2] * X[2] + adv[i, 3] * u_tau
-                      for i in range(3)])
-
-
 def _mv(A, x):
     """A @ x as a broadcast sum (XLA:CPU calls a library routine for a small dot in a loop)."""
     return jnp.sum(A * x[None, :], axis=-1)
@@ -94,8 +85,7 @@ def _solve_small(A, b):
 
 
 class _Constants(NamedTuple):
-    """What a step reads besides the state and its inputs (no gradient flows to the scheme
-    rows pc, pb, adv or to A1)."""
+    """What a step reads besides the state and its inputs (no gradient flows to the scheme)."""
 
     phi_elem: jax.Array  # (n_el, 4, m) mode shapes at each element's DOFs
     inv_d: jax.Array     # (m,) 1 / (omega^2 + A0 + A1 2 zeta omega)
@@ -111,9 +101,7 @@ class _Constants(NamedTuple):
     W: jax.Array         # (n_a,) static loads, N
     M: jax.Array         # (n_v, n_v) vehicle mass
     C: jax.Array         # (n_v, n_v) suspension damping
-    pc: jax.Array        # (3,) predictor row c
-    pb: jax.Array        # (3,) predictor row b
-    adv: jax.Array       # (3, 4) advance rows
+    scheme: Scheme       # predictors and advance of the collocation scheme
 
 
 def _step(c: _Constants, X: AxleState, inp: AxleInputs):
@@ -121,11 +109,11 @@ def _step(c: _Constants, X: AxleState, inp: AxleInputs):
     pe = c.phi_elem[inp.e]                             # (n_a, 4, m)
     phc = jnp.einsum("ji,jim->jm", inp.nn, pe)         # (n_a, m)
     phx = jnp.einsum("ji,jim->jm", inp.nx, pe)
-    cq, bq = _rows(c.pc, X.q), _rows(c.pb, X.q)
+    cq, bq = c.scheme.predictors(*X.q)
     qh = c.inv_d * (cq + c.damping * bq)               # q at tau without contact forces
-    cy, by = _rows(c.pc, X.y), _rows(c.pb, X.y)
+    cy, by = c.scheme.predictors(*X.y)
     yh = _mv(c.Gv, _mv(c.M, cy) + _mv(c.C, by))        # vehicle at tau without tyre forces
-    bz = _rows(c.pb, X.z)
+    _, bz = c.scheme.predictors(*X.z)
     dof = jnp.array(c.dof)
     phd = phc * c.inv_d
     Bc = jnp.sum(phc[:, None, :] * phd[None, :, :], axis=-1)   # Phi_c D^-1 Phi_c'
@@ -138,7 +126,7 @@ def _step(c: _Constants, X: AxleState, inp: AxleInputs):
     q_tau = qh - c.inv_d * jnp.sum(phc * S[:, None], axis=0)
     y_tau = yh + _mv(c.GvE, s)
     z_tau = -_mv(inp.rho, S)
-    Xn = AxleState(_advance(c.adv, X.q, q_tau), _advance(c.adv, X.y, y_tau), _advance(c.adv, X.z, z_tau))
+    Xn = AxleState(*(jnp.stack(c.scheme.advance(*X_, u)) for X_, u in ((X.q, q_tau), (X.y, y_tau), (X.z, z_tau))))
     probes = jnp.sum(X.q[:, None, :] * c.phi_p[None], axis=-1)  # (3, n_p)
     return Xn, (X.y, probes)
 
@@ -183,7 +171,6 @@ def crossing_axles(cm: ContactModel, flex, element_free, vm: VehicleMatrices, sp
     v_tau = v0 + a0 * t_tau
 
     A0, A1 = sch.A0, sch.A1
-    pc, pb = sch.predictor_rows
     inv_d = 1.0 / (cm.omega2 + A0 + A1 * cm.damping)
     M, K, C = vm.mass, vm.stiffness, vm.damping
     Gv = jnp.linalg.inv(A0 * M + A1 * C + K)
@@ -195,7 +182,7 @@ def crossing_axles(cm: ContactModel, flex, element_free, vm: VehicleMatrices, sp
     consts = _Constants(phi_elem=cm.phi_elem, inv_d=inv_d, damping=cm.damping, phi_p=probe_shapes(cm, probes),
                         Gv=Gv, GvE=Gv[:, dof], dof=tuple(vm.contact_dof), kt=kt, ct=ct, kappa=kappa,
                         base=jnp.eye(n_a) + kappa[:, None] * Gv[dof][:, dof], W=vm.static_load, M=M, C=C,
-                        pc=pc, pb=pb, adv=sch.advance_rows)
+                        scheme=sch)
 
     # at rest in static equilibrium on the road under each axle at t = 0
     x0 = front_position(0.0, v0, a0, approach) - off

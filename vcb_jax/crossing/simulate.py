@@ -250,11 +250,18 @@ def _simulate_axles(bridge, vehicle, dt, theta, profile, probes, approach, *, n_
     return dataclasses.replace(res, finite=res.finite & physically_valid(bridge, None))
 
 
+def _bridge_of(treedef, leaf_bytes) -> Bridge:
+    """The concrete bridge of a ``_concrete_key``."""
+    leaves = [np.frombuffer(b, dtype=np.float64).reshape(shape) for b, shape in leaf_bytes]
+    return jax.tree_util.tree_unflatten(treedef, leaves)
+
+
 @functools.lru_cache(maxsize=16)
 def _prepared_flex(treedef, leaf_bytes, n_modes, correction):
-    """(residual flexibility, element_free) of a concrete bridge, or None (``_prepared``'s twin)."""
-    leaves = [np.frombuffer(b, dtype=np.float64).reshape(shape) for b, shape in leaf_bytes]
-    bridge = jax.tree_util.tree_unflatten(treedef, leaves)
+    """(residual flexibility between any two contacts, element_free) of a concrete bridge, or
+    None when no mode is omitted or corrected: what the multi-contact kernel needs beside
+    ``_prepared``'s contact model, kept with the same key."""
+    bridge = _bridge_of(treedef, leaf_bytes)
     flex = residual_flexibility(bridge, n_modes, correction)
     return None if flex is None else (flex, jnp.asarray(mesh(bridge).element_free))
 
@@ -267,8 +274,7 @@ _contact_model_jit = jax.jit(contact_model, static_argnames=("n_modes", "correct
 def _prepared(treedef, leaf_bytes, n_modes, correction) -> ContactModel:
     """Contact model of a concrete bridge, computed once per distinct bridge (after the
     buckling check): repeated crossings of one bridge skip the eigen-analysis."""
-    leaves = [np.frombuffer(b, dtype=np.float64).reshape(shape) for b, shape in leaf_bytes]
-    bridge = jax.tree_util.tree_unflatten(treedef, leaves)
+    bridge = _bridge_of(treedef, leaf_bytes)
     check_prestress(bridge)
     return _contact_model_jit(bridge, n_modes=n_modes, correction=correction)
 
@@ -292,8 +298,9 @@ def cache_info() -> CacheInfo:
 
 
 def clear_cache() -> None:
-    """Forget the cached modal models (the compiled executables stay)."""
+    """Forget the cached modal models and contact flexibilities (the compiled executables stay)."""
     _prepared.cache_clear()
+    _prepared_flex.cache_clear()
 
 
 def _concrete_key(bridge: Bridge):
